@@ -41,6 +41,7 @@ class RandomAgent:
 
 # name -> "module:Class"; modules are imported on first use (learned agents pull in JAX).
 _AGENTS: dict[str, str] = {
+    "cem-mpc": "coronarybench.agents.cem:CEMMPCAgent",
     "expert": "coronarybench.agents.expert:ExpertAgent",
     "random": "coronarybench.agents.base:RandomAgent",
     "sac": "coronarybench.agents.learned:SACAgent",

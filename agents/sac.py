@@ -7,7 +7,7 @@ changes lives in the `SACState` pytree, so ``update(state, batch)`` and
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import jax
@@ -15,12 +15,13 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from coronarybench.agents.networks import GaussianPolicy, TwinQ, polyak, tanh_gaussian_sample
+from coronarybench.agents.common import ActorCritic, LearnerConfig, apply_grads, td_target
+from coronarybench.agents.networks import GaussianPolicy, polyak, tanh_gaussian_sample
 from coronarybench.agents.replay import Transition
 
 
 @dataclass(frozen=True)
-class SACConfig:
+class SACConfig(LearnerConfig):
     """SAC hyper-parameters."""
 
     hidden: tuple[int, ...] = (256, 256)  # actor and critic MLP widths
@@ -35,9 +36,6 @@ class SACConfig:
     target_entropy: float | None = None  # None: -action_size
     reward_scale: float = 1.0
     batch_size: int = 256
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def default_config(**overrides: Any) -> SACConfig:
@@ -60,31 +58,20 @@ class SACState:
     step: jax.Array  # int32 (); updates done
 
 
-class SAC:
+class SAC(ActorCritic):
     """SAC learner: `init(key)`, jitted `update(state, batch)` and `act(params, obs, key, det)`."""
 
     name = "sac"
 
     def __init__(self, obs_size: int, action_size: int, config: SACConfig | None = None) -> None:
-        self.config = cfg = config or default_config()
-        self.obs_size, self.action_size = int(obs_size), int(action_size)
-        self.actor = GaussianPolicy(cfg.hidden, self.action_size)
-        self.critic = TwinQ(cfg.hidden)
-        self.actor_tx = optax.adam(cfg.actor_lr)
-        self.critic_tx = optax.adam(cfg.critic_lr)
+        cfg = config or default_config()
+        super().__init__(obs_size, action_size, cfg, GaussianPolicy(cfg.hidden, int(action_size)))
         self.alpha_tx = optax.adam(cfg.alpha_lr)
         te = cfg.target_entropy
         self.target_entropy = float(-self.action_size if te is None else te)
-        self.init = jax.jit(self._init)
-        self.update = jax.jit(self._update)
-        self.act = jax.jit(self._act, static_argnames="deterministic")
 
     def _init(self, key: jax.Array) -> SACState:
-        k_actor, k_critic, k_rng = jax.random.split(key, 3)
-        obs = jnp.zeros((1, self.obs_size), jnp.float32)
-        act = jnp.zeros((1, self.action_size), jnp.float32)
-        actor_params = self.actor.init(k_actor, obs)
-        critic_params = self.critic.init(k_critic, obs, act)
+        actor_params, critic_params, k_rng = self.init_params(key)
         log_alpha = jnp.log(jnp.float32(self.config.init_alpha))
         return SACState(
             actor_params=actor_params,
@@ -97,10 +84,6 @@ class SAC:
             rng=k_rng,
             step=jnp.int32(0),
         )
-
-    def policy_params(self, state: SACState) -> Any:
-        """The parameters `act` needs."""
-        return state.actor_params
 
     def _act(self, params: Any, obs: jax.Array, key: jax.Array, deterministic: bool) -> jax.Array:
         mean, log_std = self.actor.apply(params, obs)
@@ -116,39 +99,26 @@ class SAC:
         rng, k_next, k_pi = jax.random.split(s.rng, 3)
         alpha = jnp.exp(s.log_alpha)
 
-        # Critic: soft Bellman target with the min of the twin target Qs; no bootstrap on
-        # terminal steps (truncated ones bootstrap: batch.done is the terminal flag only).
+        # Critic: soft Bellman target with the min of the twin target Qs.
         next_a, next_logp = self._pi(s.actor_params, batch.next_obs, k_next)
-        next_q = self.critic.apply(s.target_critic_params, batch.next_obs, next_a).min(0)
-        target = cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * (
-            next_q - alpha * next_logp
-        )
-
-        def critic_loss(cp):
-            q = self.critic.apply(cp, batch.obs, batch.action)
-            return jnp.mean((q - jax.lax.stop_gradient(target)) ** 2), q
-
-        (c_loss, q), c_grad = jax.value_and_grad(critic_loss, has_aux=True)(s.critic_params)
-        c_upd, critic_opt = self.critic_tx.update(c_grad, s.critic_opt)
-        critic_params = optax.apply_updates(s.critic_params, c_upd)
+        next_q = self.min_q(s.target_critic_params, batch.next_obs, next_a)
+        target = td_target(batch, next_q - alpha * next_logp, cfg.gamma, cfg.reward_scale)
+        critic_params, critic_opt, c_loss, q = self.critic_step(s, batch, target)
 
         # Actor: maximise min Q - alpha log pi through the reparameterised sample.
         def actor_loss(ap):
             a, logp = self._pi(ap, batch.obs, k_pi)
-            q_pi = self.critic.apply(critic_params, batch.obs, a).min(0)
-            return jnp.mean(alpha * logp - q_pi), logp
+            return jnp.mean(alpha * logp - self.min_q(critic_params, batch.obs, a)), logp
 
         (a_loss, logp), a_grad = jax.value_and_grad(actor_loss, has_aux=True)(s.actor_params)
-        a_upd, actor_opt = self.actor_tx.update(a_grad, s.actor_opt)
-        actor_params = optax.apply_updates(s.actor_params, a_upd)
+        actor_params, actor_opt = apply_grads(self.actor_tx, a_grad, s.actor_opt, s.actor_params)
 
         # Temperature: drive the policy entropy toward the target entropy.
         def alpha_loss(la):
             return -jnp.mean(jnp.exp(la) * jax.lax.stop_gradient(logp + self.target_entropy))
 
         al_loss, al_grad = jax.value_and_grad(alpha_loss)(s.log_alpha)
-        al_upd, alpha_opt = self.alpha_tx.update(al_grad, s.alpha_opt)
-        log_alpha = optax.apply_updates(s.log_alpha, al_upd)
+        log_alpha, alpha_opt = apply_grads(self.alpha_tx, al_grad, s.alpha_opt, s.log_alpha)
 
         new = SACState(
             actor_params=actor_params,

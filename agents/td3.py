@@ -7,20 +7,20 @@ that changes lives in the `TD3State` pytree, so ``update(state, batch)`` and
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
-from coronarybench.agents.networks import DeterministicPolicy, TwinQ, polyak
+from coronarybench.agents.common import ActorCritic, LearnerConfig, apply_grads, td_target
+from coronarybench.agents.networks import DeterministicPolicy, polyak
 from coronarybench.agents.replay import Transition
 
 
 @dataclass(frozen=True)
-class TD3Config:
+class TD3Config(LearnerConfig):
     """TD3 hyper-parameters (actions in [-1, 1])."""
 
     hidden: tuple[int, ...] = (256, 256)  # actor and critic MLP widths
@@ -34,9 +34,6 @@ class TD3Config:
     exploration_noise: float = 0.1  # std of the Gaussian noise of stochastic `act`
     reward_scale: float = 1.0
     batch_size: int = 256
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def default_config(**overrides: Any) -> TD3Config:
@@ -58,28 +55,18 @@ class TD3State:
     step: jax.Array  # int32 (); critic updates done
 
 
-class TD3:
+class TD3(ActorCritic):
     """TD3 learner: `init(key)`, jitted `update(state, batch)` and `act(params, obs, key, det)`."""
 
     name = "td3"
 
     def __init__(self, obs_size: int, action_size: int, config: TD3Config | None = None) -> None:
-        self.config = cfg = config or default_config()
-        self.obs_size, self.action_size = int(obs_size), int(action_size)
-        self.actor = DeterministicPolicy(cfg.hidden, self.action_size)
-        self.critic = TwinQ(cfg.hidden)
-        self.actor_tx = optax.adam(cfg.actor_lr)
-        self.critic_tx = optax.adam(cfg.critic_lr)
-        self.init = jax.jit(self._init)
-        self.update = jax.jit(self._update)
-        self.act = jax.jit(self._act, static_argnames="deterministic")
+        cfg = config or default_config()
+        actor = DeterministicPolicy(cfg.hidden, int(action_size))
+        super().__init__(obs_size, action_size, cfg, actor)
 
     def _init(self, key: jax.Array) -> TD3State:
-        k_actor, k_critic, k_rng = jax.random.split(key, 3)
-        obs = jnp.zeros((1, self.obs_size), jnp.float32)
-        act = jnp.zeros((1, self.action_size), jnp.float32)
-        actor_params = self.actor.init(k_actor, obs)
-        critic_params = self.critic.init(k_critic, obs, act)
+        actor_params, critic_params, k_rng = self.init_params(key)
         return TD3State(
             actor_params=actor_params,
             critic_params=critic_params,
@@ -90,10 +77,6 @@ class TD3:
             rng=k_rng,
             step=jnp.int32(0),
         )
-
-    def policy_params(self, state: TD3State) -> Any:
-        """The parameters `act` needs."""
-        return state.actor_params
 
     def _act(self, params: Any, obs: jax.Array, key: jax.Array, deterministic: bool) -> jax.Array:
         a = self.actor.apply(params, obs)
@@ -106,22 +89,14 @@ class TD3:
         cfg = self.config
         rng, k_noise = jax.random.split(s.rng)
 
-        # Critic: target policy smoothing (clipped noise on the target action), min of twin Qs,
-        # no bootstrap on terminal steps (truncated ones bootstrap).
+        # Critic: target policy smoothing (clipped noise on the target action), min of twin Qs.
         noise = cfg.policy_noise * jax.random.normal(k_noise, batch.action.shape)
         noise = jnp.clip(noise, -cfg.noise_clip, cfg.noise_clip)
         next_a = self.actor.apply(s.target_actor_params, batch.next_obs)
         next_a = jnp.clip(next_a + noise, -1.0, 1.0)
-        next_q = self.critic.apply(s.target_critic_params, batch.next_obs, next_a).min(0)
-        target = cfg.reward_scale * batch.reward + cfg.gamma * (1.0 - batch.done) * next_q
-
-        def critic_loss(cp):
-            q = self.critic.apply(cp, batch.obs, batch.action)
-            return jnp.mean((q - jax.lax.stop_gradient(target)) ** 2), q
-
-        (c_loss, q), c_grad = jax.value_and_grad(critic_loss, has_aux=True)(s.critic_params)
-        c_upd, critic_opt = self.critic_tx.update(c_grad, s.critic_opt)
-        critic_params = optax.apply_updates(s.critic_params, c_upd)
+        next_q = self.min_q(s.target_critic_params, batch.next_obs, next_a)
+        target = td_target(batch, next_q, cfg.gamma, cfg.reward_scale)
+        critic_params, critic_opt, c_loss, q = self.critic_step(s, batch, target)
 
         # Delayed actor step (maximise Q1 of the deterministic action) and target updates.
         def actor_loss(ap):
@@ -130,8 +105,9 @@ class TD3:
 
         def actor_step(_):
             a_loss, a_grad = jax.value_and_grad(actor_loss)(s.actor_params)
-            a_upd, actor_opt = self.actor_tx.update(a_grad, s.actor_opt)
-            actor_params = optax.apply_updates(s.actor_params, a_upd)
+            actor_params, actor_opt = apply_grads(
+                self.actor_tx, a_grad, s.actor_opt, s.actor_params
+            )
             targets = (
                 polyak(s.target_actor_params, actor_params, cfg.tau),
                 polyak(s.target_critic_params, critic_params, cfg.tau),

@@ -10,8 +10,7 @@ never changes the training stream). One CSV row per ``log_every`` env steps in
 ``log_dir/log.csv``; the resolved configs go to ``log_dir/config.json``.
 
 Checkpoints (``log_dir/checkpoint.msgpack``, every ``checkpoint_every`` env steps and at the
-end, written to a temporary file then ``os.replace``d) hold every leaf of the loop state,
-serialised with flax.serialization (msgpack):
+end; format and writing in checkpoint.py) hold every leaf of the loop state:
 
 - the learner state: policy and critic parameters, target networks, optimiser states
   (Adam moments and counts), the temperature (SAC), its rng key and update counter;
@@ -33,22 +32,28 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import serialization, struct
+from flax import struct
 
 from coronarybench.agents import replay
+from coronarybench.agents.checkpoint import (  # read_checkpoint & co. are re-exported here
+    append_row,
+    check_resumable,
+    read_checkpoint,
+    restore_loop,
+    run_meta,
+    save_checkpoint,
+    truncate_csv,
+)
 from coronarybench.agents.replay import Transition
 from coronarybench.errors import InputError
 from coronarybench.tasks.functional import FunctionalEnv, wrap_for_training
-
-# Loop-config fields that shape the saved state: a resumed run must use the same values.
-_STATE_FIELDS = ("num_envs", "chunk_steps", "updates_per_chunk", "warmup_steps", "replay_capacity")
 
 
 class Learner(Protocol):
@@ -251,75 +256,6 @@ def _compiled(env, learner: Learner, cfg: TrainConfig):
     return _COMPILED[key][2]
 
 
-def _meta(learner: Learner, cfg: TrainConfig) -> dict[str, Any]:
-    meta = {"learner": learner.name, "learner_config": learner.config.to_dict()}
-    meta |= {"obs_size": learner.obs_size, "action_size": learner.action_size}
-    return json.loads(json.dumps({**meta, "train": asdict(cfg)}))  # as a checkpoint reads back
-
-
-def save_checkpoint(path: Path, loop: LoopState, counters: dict[str, int], meta: dict) -> None:
-    """Write every leaf of `loop` plus counters and configs, atomically (tmp + os.replace)."""
-    leaves = jax.device_get(jax.tree.leaves(loop))
-    blob = {
-        "format": 1,
-        "counters": counters,
-        "meta": json.dumps(meta, sort_keys=True),
-        "leaves": {str(i): np.asarray(x) for i, x in enumerate(leaves)},
-    }
-    tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(serialization.msgpack_serialize(blob))
-    os.replace(tmp, path)
-
-
-def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """The raw checkpoint: {"counters", "meta" (configs), "leaves"}."""
-    blob = serialization.msgpack_restore(Path(path).read_bytes())
-    return {**blob, "meta": json.loads(blob["meta"])}
-
-
-def restore_loop(path: Path, blob: dict[str, Any], template: LoopState) -> LoopState:
-    """The checkpoint's arrays in the structure of `template` (shapes and dtypes checked)."""
-    leaves, treedef = jax.tree.flatten(template)
-    saved = blob["leaves"]
-    if len(saved) != len(leaves):
-        raise InputError(path, f"checkpoint has {len(saved)} arrays, the run expects {len(leaves)}")
-    out = []
-    for i, ref in enumerate(leaves):
-        x = np.asarray(saved[str(i)])
-        if x.shape != ref.shape or x.dtype != ref.dtype:
-            raise InputError(
-                path, f"array {i} is {x.dtype}{x.shape}, expected {ref.dtype}{ref.shape}"
-            )
-        out.append(jnp.asarray(x))
-    return jax.tree.unflatten(treedef, out)
-
-
-def _check_resumable(path: Path, saved: dict, now: dict) -> None:
-    same = saved["learner"] == now["learner"] and saved["learner_config"] == now["learner_config"]
-    same = same and all(saved["train"][k] == now["train"][k] for k in _STATE_FIELDS + ("seed",))
-    if not same:
-        raise InputError(path, "checkpoint was written with another learner or loop config")
-
-
-def _truncate_csv(path: Path, env_steps: int) -> None:
-    """Drop rows logged after the checkpoint (a killed run may have logged past it)."""
-    if not path.exists():
-        return
-    lines = path.read_text().splitlines(keepends=True)
-    keep = lines[:1] + [ln for ln in lines[1:] if int(float(ln.split(",")[0])) <= env_steps]
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(keep))
-    os.replace(tmp, path)
-
-
-def _append_row(path: Path, row: dict[str, float]) -> None:
-    new = not path.exists() or path.stat().st_size == 0
-    text = (",".join(row) + "\n" if new else "") + ",".join(f"{v:.6g}" for v in row.values())
-    with open(path, "a") as f:  # one write per row: a reader never sees half a row
-        f.write(text + "\n")
-        f.flush()
-
-
 def _crossed(before: int, after: int, every: int) -> bool:
     return every > 0 and after // every > before // every
 
@@ -358,21 +294,21 @@ def train(
     t_start = time.perf_counter()
     _, iteration, evaluate, init_loop, traces = _compiled(env, learner, cfg)
     traces_before = traces[0]
-    meta = _meta(learner, cfg)
+    meta = run_meta(learner, cfg)
     log = ckpt = blob = None
     if log_dir is not None:
         Path(log_dir).mkdir(parents=True, exist_ok=True)
         log, ckpt = Path(log_dir) / "log.csv", Path(log_dir) / "checkpoint.msgpack"
         if resume and ckpt.exists():
             blob = read_checkpoint(ckpt)
-            _check_resumable(ckpt, blob["meta"], meta)
+            check_resumable(ckpt, blob["meta"], meta)
         (Path(log_dir) / "config.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     loop = init_loop(jax.random.PRNGKey(cfg.seed))
     it = 0
     if blob is not None:
         loop = restore_loop(ckpt, blob, loop)
         it = int(blob["counters"]["iteration"])
-        _truncate_csv(log, it * per_it)
+        truncate_csv(log, it * per_it)
     elif log is not None and log.exists():
         log.unlink()  # a fresh run starts a fresh log
     warm_its = math.ceil(cfg.warmup_steps / per_it)
@@ -422,7 +358,7 @@ def train(
             )
             history.append(row)
             if log is not None:
-                _append_row(log, row)
+                append_row(log, row)
             if progress_fn is not None:
                 progress_fn(row)
         if do_ckpt:

@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     carry, _ = jax.block_until_ready(run(carry))  # compile + first chunk
     compile_s = time.perf_counter() - t0
+    print(f"compile + first chunk {compile_s:.1f} s", file=sys.stderr, flush=True)
     n_calls = max(1, int(np.ceil(args.total / (args.batch * args.chunk))) - 1)
     totals = {k: 0 for k in (*keys, "outside_0.2mm", "episodes")}
     max_pen = -np.inf
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
         for k in totals:
             totals[k] += int(np.sum(c["counts"][k]))
         max_pen = max(max_pen, float(np.nanmax(c["max_pen"])))
-        if (i + 1) % 10 == 0:
+        if (i + 1) % 10 == 0 or i < 3:  # early rows too: a cut-off run still reports
             done = (i + 1) * args.batch * args.chunk
             print(
                 f"  {done:,} steps, {totals['sim_error']} errors, max pen {max_pen:.3f} mm, "

@@ -90,7 +90,8 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(row)
         print(
             f"B={b}: {row['control_steps_per_s']:,.0f} control steps/s, "
-            f"compile {row['compile_s']:.1f} s",
+            f"compile {row['compile_s']:.1f} s, unstable {row['unstable']}/{b}, "
+            f"max pen {row['max_penetration_mm']:.3f} mm",
             file=sys.stderr,
             flush=True,
         )

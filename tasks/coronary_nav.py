@@ -117,7 +117,7 @@ class CoronaryNavEnv(gym.Env):
             raise InputError("CoronaryNavEnv", "call reset() before step()")
         cfg, nav, sim = self.config, self._nav, self._nav.sim
         a = np.clip(np.nan_to_num(np.asarray(action, dtype=np.float64).reshape(2)), -1.0, 1.0)
-        sim.step(a)
+        nav.step(a)
         self._steps += 1
         self._last_action = a
         error, why = self._check_error()
@@ -214,7 +214,7 @@ class CoronaryNavEnv(gym.Env):
             "remaining_path_mm": float(rem),
             "on_path": bool(tgt.on_path[seg]),
             "time_s": nav.sim.time,
-            "wall_force_n": self._forces[0],  # largest wire-wall contact force now (N)
+            "wall_force_n": self._forces[0],  # largest wire-wall force of the last step (N)
             "insertion_mm": nav.sim.insertion,
         }
         return np.clip(flatten(parts), -OBS_BOUND_MM, OBS_BOUND_MM), info

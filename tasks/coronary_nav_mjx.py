@@ -34,6 +34,7 @@ from coronarybench.tasks.cases import CaseSet, case_targets, resolve_cases
 from coronarybench.tasks.config import NavConfig, default_config
 from coronarybench.tasks.coronary_nav import OBS_BOUND_MM
 from coronarybench.tasks.functional import State, advance_steps, initial_info
+from coronarybench.tasks.nav_math import resample_from_tip
 from coronarybench.tasks.nav_task import UN_TO_N
 from coronarybench.vessels.arrays import geodesic_to_node
 from coronarybench.vessels.tree import VesselTree
@@ -52,18 +53,6 @@ METRIC_KEYS = (
     "waypoints_passed",
     "n_waypoints",
 )
-
-
-def resample_from_tip(xp, points, n: int, spacing: float):
-    """(n, 3) points along a polyline (proximal -> distal) at `spacing` mm from its distal end.
-
-    The array-generic form of nav_task.resample_from_tip (np.interp / jnp.interp).
-    """
-    rev = points[::-1]
-    seg = xp.linalg.norm(rev[1:] - rev[:-1], axis=1)
-    s = xp.concatenate([xp.zeros(1, dtype=seg.dtype), xp.cumsum(seg)])
-    q = xp.minimum(xp.arange(n) * spacing, s[-1])
-    return xp.stack([xp.interp(q, s, rev[:, k]) for k in range(3)], axis=1)
 
 
 @struct.dataclass

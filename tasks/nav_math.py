@@ -43,6 +43,18 @@ def nearest_centerline_points(xp, points: Array, node_valid: Array, q: Array, m:
     return points[idx]
 
 
+def resample_from_tip(xp, points: Array, n: int, spacing: float) -> Array:
+    """(n, 3) points along a polyline (proximal -> distal) at `spacing` mm from its distal end.
+
+    Beyond the proximal end the points stay at that end (np.interp / jnp.interp clamp).
+    """
+    rev = points[::-1]
+    seg = xp.linalg.norm(rev[1:] - rev[:-1], axis=1)
+    s = xp.concatenate([xp.zeros(1, dtype=seg.dtype), xp.cumsum(seg)])
+    q = xp.minimum(xp.arange(n) * spacing, s[-1])
+    return xp.stack([xp.interp(q, s, rev[:, k]) for k in range(3)], axis=1)
+
+
 def waypoints_passed(xp, remaining: Array, waypoint_remaining: Array) -> Array:
     """How many waypoints of the planned path the tip has reached (remaining path below theirs).
 

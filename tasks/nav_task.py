@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coronarybench.sim import CpuSim, MotionSpec, build_scene, load_guidewire
+from coronarybench.sim.scene import wire_geom_segments
 from coronarybench.tasks import nav_math
 from coronarybench.tasks.config import NavConfig
 from coronarybench.vessels.arrays import geodesic_to_node, tree_arrays
@@ -24,11 +25,7 @@ UN_TO_N = 1e-6  # model force unit g·mm/s² = 1e-6 N
 
 def resample_from_tip(points: np.ndarray, n: int, spacing: float) -> np.ndarray:
     """(n, 3) points along a polyline (proximal -> distal) at `spacing` mm from its distal end."""
-    rev = points[::-1]
-    seg = np.linalg.norm(np.diff(rev, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    q = np.minimum(np.arange(n) * spacing, s[-1])
-    return np.stack([np.interp(q, s, rev[:, k]) for k in range(3)], axis=1)
+    return nav_math.resample_from_tip(np, points, n, spacing)
 
 
 @dataclass
@@ -62,15 +59,13 @@ class NavSim:
             m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
         )
         # Wire geoms and which of them form the distal `tip_length_mm` (tip force / contact).
-        n_seg = scene.chain.n_segments
         lengths = np.asarray(scene.chain.length)
         from_tip = np.cumsum(lengths[::-1])[::-1] - lengths  # distance tip -> segment's distal end
-        gid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wire{i}") for i in range(n_seg)]
-        self._wire_geom = np.zeros(m.ngeom, dtype=bool)
-        self._wire_geom[gid] = True
-        self._tip_geom = np.zeros(m.ngeom, dtype=bool)
-        self._tip_geom[np.asarray(gid)[from_tip < config.tip_length_mm]] = True
+        seg = wire_geom_segments(scene, m)
+        self._wire_geom = seg >= 0
+        self._tip_geom = self._wire_geom & (from_tip[np.maximum(seg, 0)] < config.tip_length_mm)
         self._force = np.zeros(6)
+        self._step_forces = (0.0, 0.0)
 
     def target(self, node: int) -> Target:
         path = self.tree.path_to_inlet(int(node))
@@ -81,6 +76,7 @@ class NavSim:
     def reset(self, roll: float = 0.0) -> None:
         """Wire back in the catheter; `roll` (rad) turns the J-tip about the wire axis."""
         self.sim.reset()
+        self._step_forces = (0.0, 0.0)
         if roll:
             self.sim.data.qpos[self._rot_qpos] = roll
             self._mj.mj_forward(self.sim.model, self.sim.data)
@@ -96,7 +92,21 @@ class NavSim:
         rem = nav_math.remaining_path(np, centers, a.parent, a.valid, tgt.dist, tip)
         return float(rem), int(j)
 
+    def step(self, action: np.ndarray) -> None:
+        """One control step; the contact forces are sampled after every substep."""
+        self._step_forces = (0.0, 0.0)
+        self.sim.step(action, self._sample_forces)
+
+    def _sample_forces(self) -> None:
+        wall, tip = self.instant_contact_forces()
+        self._step_forces = (max(self._step_forces[0], wall), max(self._step_forces[1], tip))
+
     def contact_forces(self) -> tuple[float, float]:
+        """(max wall contact force on the wire, max on the distal tip) in N over the substeps
+        of the last control step (0 before the first)."""
+        return self._step_forces
+
+    def instant_contact_forces(self) -> tuple[float, float]:
         """(max wall contact force on the wire, max on the distal tip) in N, at this instant."""
         d, m = self.sim.data, self.sim.model
         wall = tip = 0.0

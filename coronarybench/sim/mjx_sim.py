@@ -13,11 +13,13 @@ substeps and carries them with the displacement of their source ball in between.
 parity); under vmap those counters differ per env, so `lax.cond` becomes a select and both
 branches run every substep. ``schedule="control"`` counts them within each control step (the
 scan index, the same for every env), so the skipped work is really skipped.
+
+The cases as arrays are mjx_bank's, the wire's kinematics mjx_chain's and the XLA settings
+mjx_xla's; their public names are re-exported here.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,181 +29,37 @@ import numpy as np
 from flax import struct
 
 from coronarybench.errors import InputError
-from coronarybench.sim.scene import Case, Scene
-from coronarybench.sim.walls import Catheter, place_local_pieces, quat_z_to
+from coronarybench.sim.mjx_bank import (
+    FAR_MM,
+    CaseBank,
+    case_bank,
+    catheter_at,
+    centers_at,
+    displacement_of,
+    signed_distance,
+)
+from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
+from coronarybench.sim.mjx_xla import CPU_XLA_FLAG, MATMUL_PRECISION, cpu_xla_flags
+from coronarybench.sim.scene import Scene
+from coronarybench.sim.walls import place_local_pieces, quat_z_to
 
-FAR_MM = 1.0e4  # padded balls sit this far from the inlet with radius 0 (never the nearest)
+__all__ = [
+    "CPU_XLA_FLAG",
+    "FAR_MM",
+    "MATMUL_PRECISION",
+    "MAX_ACC",
+    "CaseBank",
+    "MjxSim",
+    "SimState",
+    "case_bank",
+    "catheter_at",
+    "centers_at",
+    "cpu_xla_flags",
+    "displacement_of",
+    "signed_distance",
+]
+
 MAX_ACC = 1.0e10  # mjMAXVAL: CPU MuJoCo resets (and warns) on |qacc| above this
-CPU_XLA_FLAG = "--xla_cpu_use_fusion_emitters=false"
-
-
-def cpu_xla_flags(environ: dict[str, str] | None = None) -> str:
-    """XLA_FLAGS with the CPU fusion emitters off (set before JAX starts its backend).
-
-    jaxlib 0.10's CPU fusion emitters recompute shared producers inside fusions: MJX's
-    kinematics of a ball-joint chain then costs ~2^depth (measured: 6 bodies 8.6 ms, 8 bodies
-    1.35 s, a 15-segment wire did not finish in 10 min); with the flag 8 bodies take 1.7 ms.
-    The flag only concerns the CPU backend.
-    """
-    env = os.environ if environ is None else environ
-    flags = env.get("XLA_FLAGS", "")
-    return flags if "xla_cpu_use_fusion_emitters" in flags else f"{flags} {CPU_XLA_FLAG}".strip()
-
-
-# ----------------------------------------------------------------------------- case arrays
-@struct.dataclass
-class CaseBank:
-    """Arrays of every case, padded to N nodes and stacked (leading axis C; `case(i)` drops it).
-
-    Motion is MotionBasis split into space and time: d(s_n, t) = factors_n @ G(t) + offset_n
-    + resp_amp sin²(resp_omega t) resp_dir with G(t) = [sin(omega_h t) dir_h; cos(...) dir_h].
-    """
-
-    centers: jax.Array  # (C, N, 3) ball centres at t = 0 (mm); padding FAR_MM away
-    radii: jax.Array  # (C, N); padding 0
-    tangents: jax.Array  # (C, N, 3)
-    arclength: jax.Array  # (C, N)
-    node_valid: jax.Array  # (C, N) bool: a real node
-    seg_valid: jax.Array  # (C, N) bool: a real segment parent[n] -> n (TreeArrays.valid)
-    parent: jax.Array  # (C, N) int32
-    n_nodes: jax.Array  # (C,) int32
-    factors: jax.Array  # (C, N, 2H)
-    offset: jax.Array  # (C, N, 3)
-    omega: jax.Array  # (C, H) 2π h f_c
-    dirs: jax.Array  # (C, H, 3)
-    resp_amp: jax.Array  # (C,)
-    resp_omega: jax.Array  # (C,) π f_r
-    resp_dir: jax.Array  # (C, 3)
-    ostium_factors: jax.Array  # (C, 2H) the catheter moves with s = 0
-    ostium_offset: jax.Array  # (C, 3)
-    cath_origin: jax.Array  # (C, 3)
-    cath_axis: jax.Array  # (C, 3)
-    cath_radius: jax.Array  # (C,)
-    cath_length: jax.Array  # (C,)
-
-    @property
-    def n_cases(self) -> int:
-        return int(self.centers.shape[0])
-
-    @property
-    def max_nodes(self) -> int:
-        return int(self.centers.shape[-2])
-
-    def case(self, index: jax.Array | int) -> CaseBank:
-        """One case's arrays (the leading axis indexed away; traceable)."""
-        return jax.tree.map(lambda x: x[index], self)
-
-
-def case_bank(cases: list[Case], max_nodes: int | None = None, dtype: Any = None) -> CaseBank:
-    """Stack `cases` (scene.make_case) padded to `max_nodes` nodes (default: the largest)."""
-    if not cases:
-        raise InputError("case bank", "no cases")
-    n = max(c.tree.n_nodes for c in cases) if max_nodes is None else int(max_nodes)
-    dtype = dtype or jnp.zeros(0).dtype  # float32, or float64 under jax_enable_x64
-    rows: dict[str, list[np.ndarray]] = {}
-    for c in cases:
-        k = c.tree.n_nodes
-        if k > n:
-            raise InputError(c.tree.name, f"{k} nodes do not fit the padded size {n}")
-        pad = n - k
-        basis, ostium = c.basis, c._ostium_basis
-        p = c.motion
-        h = len(p.harmonic_weights)
-        dirs = basis._dirs
-
-        def padded(a: np.ndarray, fill: float, k: int = k, pad: int = pad) -> np.ndarray:
-            a = np.array(a, dtype=np.float64)
-            return np.concatenate([a, np.full((pad,) + a.shape[1:], fill)]) if pad else a
-
-        centers = padded(c.centers, 0.0)
-        centers[k:] = np.asarray(c.centers[0]) + FAR_MM
-        parent = np.zeros(n, dtype=np.int32)
-        parent[1:k] = c.tree.parent[1:]
-        seg_valid = np.zeros(n, dtype=bool)
-        seg_valid[1:k] = True
-        tang = padded(c.tangents, 0.0)
-        tang[k:, 2] = 1.0
-        entry = {
-            "centers": centers,
-            "radii": padded(c.radii, 0.0),
-            "tangents": tang,
-            "arclength": padded(c.arclength, 0.0),
-            "node_valid": np.arange(n) < k,
-            "seg_valid": seg_valid,
-            "parent": parent,
-            "n_nodes": np.int32(k),
-            "factors": padded(basis.factors, 0.0),
-            "offset": padded(basis.offset, 0.0),
-            "omega": 2.0 * np.pi * p.heart_rate_hz * np.arange(1, h + 1),
-            "dirs": np.asarray(dirs),
-            "resp_amp": np.float64(p.respiratory_range_mm),
-            "resp_omega": np.float64(np.pi * p.respiratory_rate_hz),
-            "resp_dir": np.asarray(basis._resp_dir),
-            "ostium_factors": ostium.factors[0],
-            "ostium_offset": ostium.offset[0],
-            "cath_origin": np.asarray(c.catheter.origin),
-            "cath_axis": np.asarray(c.catheter.axis),
-            "cath_radius": np.float64(c.catheter.radius),
-            "cath_length": np.float64(c.catheter.length),
-        }
-        for key, v in entry.items():
-            rows.setdefault(key, []).append(v)
-    shapes = {k: {np.shape(v) for v in vs} for k, vs in rows.items()}
-    if len(shapes["omega"]) > 1:
-        raise InputError("case bank", "all cases need the same number of cardiac harmonics")
-
-    def stack(key: str) -> jax.Array:
-        a = np.stack(rows[key])
-        if a.dtype == bool:
-            return jnp.asarray(a)
-        if key in ("parent", "n_nodes"):
-            return jnp.asarray(a, dtype=jnp.int32)
-        return jnp.asarray(a, dtype=dtype)
-
-    return CaseBank(**{key: stack(key) for key in rows})
-
-
-def _time_rows(case: CaseBank, t: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """G(t) (2H, 3) and the respiratory shift (3,) of one case at time t."""
-    w = case.omega * t
-    rows = jnp.stack([jnp.sin(w)[:, None] * case.dirs, jnp.cos(w)[:, None] * case.dirs], axis=1)
-    resp = case.resp_amp * jnp.sin(case.resp_omega * t) ** 2
-    return rows.reshape(-1, 3), resp * case.resp_dir
-
-
-def displacement_of(case: CaseBank, t: jax.Array, index: jax.Array | None = None) -> jax.Array:
-    """d(s_n, t) (..., 3) of the balls at `index` (all if None); MotionBasis in JAX."""
-    rows, resp = _time_rows(case, t)
-    f = case.factors if index is None else case.factors[index]
-    c = case.offset if index is None else case.offset[index]
-    return f @ rows + c + resp
-
-
-def centers_at(case: CaseBank, t: jax.Array, index: jax.Array | None = None) -> jax.Array:
-    """Displaced ball centres at time t (Case.centers_at)."""
-    c = case.centers if index is None else case.centers[index]
-    return c + displacement_of(case, t, index)
-
-
-def catheter_at(case: CaseBank, t: jax.Array) -> Catheter:
-    """The guide catheter at time t (moves rigidly with the ostium), with array fields."""
-    rows, resp = _time_rows(case, t)
-    o = case.cath_origin + case.ostium_factors @ rows + case.ostium_offset + resp
-    return Catheter(o, case.cath_axis, case.cath_radius, case.cath_length)
-
-
-def signed_distance(case: CaseBank, points: jax.Array, t: jax.Array) -> jax.Array:
-    """Signed distance (mm) of points (K, 3) to the moving lumen ∪ catheter (a fused min)."""
-    c = centers_at(case, t)
-    diff = points[:, None, :] - c[None]
-    d = jnp.sqrt(jnp.sum(diff * diff, axis=-1)) - case.radii[None]
-    sd = jnp.min(jnp.where(case.node_valid[None], d, jnp.inf), axis=1)
-    cath = catheter_at(case, t)
-    u = (cath.origin - points) @ cath.axis
-    rho = points - (cath.origin - u[:, None] * cath.axis)
-    inside = (u >= 0.0) & (u <= cath.length)
-    sd_c = jnp.where(inside, jnp.linalg.norm(rho, axis=-1) - cath.radius, jnp.inf)
-    return jnp.minimum(sd, sd_c)
 
 
 # ----------------------------------------------------------------------------- simulator
@@ -223,7 +81,9 @@ class SimState:
 
 
 @dataclass(frozen=True)
-class _Static:
+class _Static(ChainConstants):
+    """Host constants of the scene: the wire chain's plus the wall pieces' and the samples'."""
+
     seg_len: np.ndarray
     cath_body: int
     cath_mocap: int
@@ -232,14 +92,6 @@ class _Static:
     fractions: np.ndarray  # (P, S)
     sample_seg: np.ndarray  # containment samples: segment and fraction of each
     sample_frac: np.ndarray
-    rot_qpos: int
-    insert_qpos: int
-    body_pos: np.ndarray  # (n, 3) wire bodies in their parents' frames
-    body_quat: np.ndarray  # (n, 4)
-    ball_qpos: np.ndarray  # (n - 1, 4) qpos addresses of the ball joints of seg1..
-    slide_axis: np.ndarray
-    hinge_axis: np.ndarray
-    qpos0: np.ndarray
 
 
 class MjxSim:
@@ -295,9 +147,6 @@ class MjxSim:
         def body(name: str) -> int:
             return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
 
-        def joint_qpos(name: str) -> int:
-            return int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)])
-
         n_seg = scene.chain.n_segments
         seg_len = np.asarray(scene.chain.length, dtype=np.float64)
         pool = scene.pool
@@ -319,73 +168,17 @@ class MjxSim:
             fractions=pool.sample_fractions(n_samples),
             sample_seg=np.concatenate(s_seg),
             sample_frac=np.concatenate(s_frac),
-            rot_qpos=joint_qpos("rotate"),
-            insert_qpos=joint_qpos("insert"),
-            **self._chain_constants(m, n_seg),
+            **vars(chain_constants(m, n_seg)),
         )
         # Wire geoms of the distal tip (NavConfig.tip_length_mm is applied by the task).
         self.geom_segment = np.full(m.ngeom, -1)
         for p, seg in enumerate(pool.segment):
             self.geom_segment[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wirep{p}")] = seg
 
-    @staticmethod
-    def _chain_constants(m, n_seg: int) -> dict[str, np.ndarray]:
-        """Model constants of the wire chain for `chain_frames` (checks the chain's layout)."""
-        import mujoco
-
-        jt = mujoco.mjtJoint
-        bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"seg{i}") for i in range(n_seg)]
-        joints = [
-            list(range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])) for b in bodies
-        ]
-        types = [[int(m.jnt_type[j]) for j in js] for js in joints]
-        if types[0] != [jt.mjJNT_SLIDE, jt.mjJNT_HINGE] or any(
-            t != [jt.mjJNT_BALL] for t in types[1:]
-        ):
-            raise InputError("MjxSim", "expects seg0 with slide + hinge, then one ball joint each")
-        if np.any(m.jnt_pos[sum(joints, [])] != 0.0):
-            raise InputError("MjxSim", "expects the joints at the body origins")
-        j0 = joints[0][0]
-        return {
-            "body_pos": m.body_pos[bodies].copy(),
-            "body_quat": m.body_quat[bodies].copy(),
-            "ball_qpos": m.jnt_qposadr[[js[0] for js in joints[1:]]][:, None] + np.arange(4),
-            "slide_axis": m.jnt_axis[j0].copy(),
-            "hinge_axis": m.jnt_axis[j0 + 1].copy(),
-            "qpos0": m.qpos0.copy(),
-        }
-
     # ------------------------------------------------------------- geometry of the wire
     def chain_frames(self, qpos, base_pos, base_quat) -> tuple[jax.Array, jax.Array]:
-        """Proximal end (n, 3) and unit direction (n, 3) of every wire segment.
-
-        The forward kinematics of MJX's `kinematics` (same maths, mjx._src.math) for the wire
-        alone, as a `lax.scan` down the chain: MJX unrolls its tree pass per depth level, which
-        for the 34-body wire took ~67 s to compile on CPU; this compiles in a few seconds.
-        """
-        from mujoco.mjx._src import math as mm
-
-        s = self._s
-        dt = qpos.dtype
-        pos = base_pos + mm.rotate(jnp.asarray(s.body_pos[0], dt), base_quat)
-        quat = mm.quat_mul(base_quat, jnp.asarray(s.body_quat[0], dt))
-        ins, rot = s.insert_qpos, s.rot_qpos
-        pos = pos + mm.rotate(jnp.asarray(s.slide_axis, dt), quat) * (qpos[ins] - s.qpos0[ins])
-        hinge = mm.axis_angle_to_quat(jnp.asarray(s.hinge_axis, dt), qpos[rot] - s.qpos0[rot])
-        quat = mm.quat_mul(quat, hinge)
-
-        def link(carry, x):
-            p, q = carry
-            bpos, bquat, qloc = x
-            p = p + mm.rotate(bpos, q)
-            q = mm.quat_mul(mm.quat_mul(q, bquat), mm.normalize(qloc))
-            return (p, q), (p, q)
-
-        xs = (jnp.asarray(s.body_pos[1:], dt), jnp.asarray(s.body_quat[1:], dt), qpos[s.ball_qpos])
-        _, (p, q) = jax.lax.scan(link, (pos, quat), xs, unroll=self.fk_unroll)
-        start = jnp.concatenate([pos[None], p])
-        quats = jnp.concatenate([quat[None], q])
-        return start, jax.vmap(mm.quat_to_mat)(quats)[:, :, 2]
+        """Proximal end (n, 3) and unit direction (n, 3) of every wire segment (mjx_chain)."""
+        return chain_frames(self._s, qpos, base_pos, base_quat, self.fk_unroll)
 
     def segment_frames(self, state: SimState) -> tuple[jax.Array, jax.Array]:
         """(start, direction) of the wire segments in `state` (CpuSim.segment_frames)."""
@@ -526,6 +319,10 @@ class MjxSim:
         As NavSim.reset: CpuSim.reset places the walls for the unrolled wire, then the roll is
         set (the first substep re-places them).
         """
+        with jax.default_matmul_precision(MATMUL_PRECISION):
+            return self._reset(bank, case, roll)
+
+    def _reset(self, bank: CaseBank, case: jax.Array, roll: jax.Array) -> SimState:
         case = jnp.asarray(case, jnp.int32)
         arrays = bank.case(case)
         p, k = self.n_pieces, min(self.n_candidates, bank.max_nodes)
@@ -580,6 +377,10 @@ class MjxSim:
 
     def step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:
         """One control step: action in [-1, 1]² -> velocity commands, `substeps` mjx.steps."""
+        with jax.default_matmul_precision(MATMUL_PRECISION):
+            return self._step(bank, state, action)
+
+    def _step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:
         cfg = self.config
         a = jnp.clip(jnp.asarray(action, self.dtype).reshape(2), -1.0, 1.0)
         ctrl = a * jnp.asarray([cfg.max_insertion_mm_s, cfg.max_rotation_rad_s], self.dtype)

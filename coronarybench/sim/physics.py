@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from coronarybench.errors import InputError
@@ -92,8 +94,12 @@ class CpuSim:
         self._mj.mj_forward(self.model, self.data)
         self.data.warning[self._mj.mjtWarning.mjWARN_BADQACC].number = 0
 
-    def step(self, action: np.ndarray) -> None:
-        """One control step (config.substeps physics steps)."""
+    def step(self, action: np.ndarray, after_substep: Callable[[], None] | None = None) -> None:
+        """One control step (config.substeps physics steps); `after_substep()` runs after each.
+
+        Contacts are intermittent at the substep scale (a wire leaning into a bend touched in
+        2-13 of 67 substeps of a control step), so force statistics sample every substep.
+        """
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
         self.data.ctrl[0] = a[0] * self.config.max_insertion_mm_s
         self.data.ctrl[1] = a[1] * self.config.max_rotation_rad_s
@@ -101,6 +107,8 @@ class CpuSim:
         for _ in range(self.config.substeps):
             self._place_walls(self.data.time + dt)
             self._mj.mj_step(self.model, self.data)
+            if after_substep is not None:
+                after_substep()
         self._mj.mj_kinematics(self.model, self.data)
 
     # ----------------------------------------------------------------- wire geometry

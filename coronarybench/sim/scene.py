@@ -351,3 +351,25 @@ def cantilever_xml(chain: WireChain, config: SimConfig | None = None) -> str:
     return "\n".join(
         ["<mujoco>", _option_xml(config), "<worldbody>", *lines, "</worldbody>", "</mujoco>"]
     )
+
+
+def wire_geom_segments(scene: Scene, model) -> np.ndarray:
+    """(ngeom,) the wire segment each geom of `model` belongs to, -1 for non-wire geoms.
+
+    Full mode names one capsule per segment `wire{i}`; local mode one per pool piece
+    `wirep{p}` on segment `pool.segment[p]` (scene._wire_bodies).
+    """
+    import mujoco
+
+    names = (
+        [(f"wire{i}", i) for i in range(scene.chain.n_segments)]
+        if scene.pool is None
+        else [(f"wirep{p}", int(s)) for p, s in enumerate(scene.pool.segment)]
+    )
+    seg = np.full(model.ngeom, -1, dtype=np.int64)
+    for name, i in names:
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if gid < 0:
+            raise ValueError(f"scene has no wire geom {name!r}")
+        seg[gid] = i
+    return seg

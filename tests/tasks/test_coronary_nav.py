@@ -85,6 +85,28 @@ def test_straight_push_reward_terms_and_metrics(env):
     assert m["sim_error"] == 0.0 and m["success"] == 0.0
 
 
+def test_wire_geoms_cover_every_wire_capsule():
+    """Wall force, tip force and contact fraction see all wire capsules (local mode: `wirep{p}`)."""
+    env = CoronaryNavEnv(dataset="shape:curved", max_steps=12, **STATIC)
+    env.reset(seed=0, options={"case": 0, "target": 0})
+    nav = env._nav
+    scene, cfg = nav.sim.scene, env.config
+    assert scene.pool is not None and nav._wire_geom.sum() == scene.pool.n_pieces
+    lengths = np.asarray(scene.chain.length)
+    from_tip = np.cumsum(lengths[::-1])[::-1] - lengths
+    tip_pieces = (from_tip[scene.pool.segment] < cfg.tip_length_mm).sum()
+    assert 0 < nav._tip_geom.sum() == tip_pieces < nav._wire_geom.sum()
+    assert not np.any(nav._tip_geom & ~nav._wire_geom)
+    forces = []
+    for _ in range(8):  # pushed into the 90° bend, the wire leans on the outer wall
+        _, _, _, _, info = env.step(np.array([1.0, 0.0]))
+        forces.append(nav.contact_forces())
+    wall, tip = np.asarray(forces).T
+    assert wall.max() > 0.0 and np.all(tip <= wall)
+    assert info["metrics"]["wall_contact_fraction"] > 0.0
+    env.close()
+
+
 def test_stuck_and_truncation(env):
     env.reset(seed=0, options={"case": 0, "target": 0})
     stuck = []
