@@ -163,6 +163,7 @@ class CEMMPCAgent:
     """CEM-MPC behind the Agent protocol; it acts only through a functional (MJX) env."""
 
     name = "cem-mpc"
+    functional_only = True  # `coronarybench run` refuses --backend cpu up front
 
     def __init__(self, config: CEMConfig | None = None, **overrides: Any) -> None:
         self.config = replace(config or default_config(), **overrides)

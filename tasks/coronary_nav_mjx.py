@@ -115,7 +115,7 @@ class CoronaryNavMjx:
         # Tip capsules: pieces of segments whose distal end is within tip_length_mm of the tip.
         lengths = np.asarray(self.scene.chain.length)
         from_tip = np.cumsum(lengths[::-1])[::-1] - lengths
-        self._tip_segment = np.concatenate([from_tip < cfg.tip_length_mm, [False]])
+        self._tip_segment = from_tip < cfg.tip_length_mm  # (n_seg,)
         self.max_nodes = max_nodes
         trees = [self.cases.tree(i) for i in range(len(self.cases))]
         self.bank = self.make_bank(trees, self.cases.names)
@@ -225,10 +225,10 @@ class CoronaryNavMjx:
         arrays = bank.cases.case(nd.sim.case)
         # Instability checks (CoronaryNavEnv._check_error).
         pen = sim.penetration(bank.cases, st)
-        force, seg = sim.contact_forces(st)
-        force_n = (force * UN_TO_N).astype(jnp.float32)
-        wall = jnp.max(jnp.where(seg >= 0, force_n, 0.0), initial=0.0)
-        tip_f = jnp.max(jnp.where(jnp.asarray(self._tip_segment)[seg], force_n, 0.0), initial=0.0)
+        # Largest contact forces over the control step's substeps (as NavSim.contact_forces).
+        force_n = (st.seg_force * UN_TO_N).astype(jnp.float32)
+        wall = jnp.max(force_n, initial=0.0)
+        tip_f = jnp.max(jnp.where(self._tip_segment, force_n, 0.0), initial=0.0)
         ok = sim.is_finite(st) & jnp.isfinite(pen)
         outside = ok & (pen > cfg.max_penetration_mm)
         over = ok & ~outside & (wall > cfg.max_wall_force_n)

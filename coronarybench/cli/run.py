@@ -1,4 +1,13 @@
-"""`coronarybench run`: evaluate an agent (cases x targets x trials) and write a results JSON."""
+"""`coronarybench run`: evaluate an agent (cases x targets x trials) and write a results JSON.
+
+``--backend cpu`` (default) steps CPU MuJoCo episodes one by one (``--workers`` processes);
+``--backend mjx`` runs them in jitted batches on the MJX functional env (`evaluate_functional`;
+GPU when JAX has one). Learned agents (sac, td3) need ``--checkpoint FILE`` or
+``--train-steps N``: the latter first trains on MJX (``--train-dataset``/``--train-split``,
+default the synthetic train split) into ``--log-dir`` (checkpoint.msgpack, log.csv, and the
+evaluated policy.msgpack with its training record policy.json). ``--resume`` continues an
+interrupted run: the training from its checkpoint and the evaluation from its journal.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +16,11 @@ import re
 import tempfile
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import click
 
+from coronarybench.cli.training import LEARNED, check_learned, checkpoint_training, train_policy
 from coronarybench.errors import InputError
 
 # Per-episode env metrics kept in the results file beside the Episode records.
@@ -90,9 +101,41 @@ def _slug(text: str) -> str:
     help="Parallel processes (CPU MuJoCo; 0: one per core). Results equal a serial run's.",
 )
 @click.option(
+    "--backend",
+    type=click.Choice(["cpu", "mjx"]),
+    default="cpu",
+    show_default=True,
+    help="cpu: CPU MuJoCo episodes; mjx: jitted batches of episodes on the MJX env.",
+)
+@click.option("--batch", type=int, default=128, show_default=True, help="Episodes per batch (mjx).")
+@click.option(
+    "--checkpoint",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="sac/td3: evaluate this policy file or training checkpoint.",
+)
+@click.option(
+    "--train-steps",
+    type=int,
+    default=None,
+    help="sac/td3: first train this many env steps on MJX, then evaluate the policy.",
+)
+@click.option("--train-dataset", default="synthetic", show_default=True, help="Training cases.")
+@click.option("--train-split", default="train", show_default=True)
+@click.option("--train-cases", type=int, default=None, help="Train on the first N cases.")
+@click.option("--num-envs", type=int, default=64, show_default=True, help="Training envs.")
+@click.option("--log-dir", default=None, help="Training folder (default OUT/AGENT_train).")
+@click.option(
+    "--train-set",
+    "train_settings",
+    multiple=True,
+    help="TrainConfig or learner config override key=value (warmup_steps=1000, hidden=64,64).",
+)
+@click.option(
     "--resume",
     is_flag=True,
-    help="Continue an interrupted run from its journal (OUT/NAME.partial.jsonl).",
+    help="Continue an interrupted run: training from LOG_DIR/checkpoint.msgpack, evaluation "
+    "from its journal (OUT/NAME.partial.jsonl).",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def run(
@@ -111,10 +154,28 @@ def run(
     data_dir: str | None,
     video: str | None,
     workers: int,
+    backend: str,
+    batch: int,
+    checkpoint: str | None,
+    train_steps: int | None,
+    train_dataset: str,
+    train_split: str,
+    train_cases: int | None,
+    num_envs: int,
+    log_dir: str | None,
+    train_settings: tuple[str, ...],
     resume: bool,
     quiet: bool,
 ) -> None:
-    """Run the evaluation protocol for AGENT and write one results JSON to --out."""
+    """Run the evaluation protocol for AGENT and write one results JSON to --out.
+
+    Learned agents (sac, td3) need --checkpoint or --train-steps (training on MJX first);
+    --backend mjx evaluates batches of episodes on the MJX env (the expert is CPU-only).
+    """
+    if backend == "mjx" or train_steps is not None:
+        from coronarybench.sim.mjx_sim import cpu_xla_flags
+
+        os.environ["XLA_FLAGS"] = cpu_xla_flags()  # before JAX starts its backend
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -122,22 +183,42 @@ def run(
     from coronarybench.eval.journal import Journal
     from coronarybench.eval.protocol import Protocol, episode_keys, evaluate, evaluate_parallel
     from coronarybench.eval.results import make_results, summarise, write_json_atomic
-    from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
     if trials < 1 or n_targets < 1 or (n_cases is not None and n_cases < 1):
         raise InputError("run", "--cases, --targets and --trials must be >= 1")
     if workers < 0:
         raise InputError("--workers", "must be >= 0")
+    if batch < 1 or num_envs < 1:
+        raise InputError("run", "--batch and --num-envs must be >= 1")
+    if backend == "mjx" and video:
+        raise InputError("--video", "records CPU MuJoCo episodes; use --backend cpu")
+    check_learned(agent_name, checkpoint, train_steps)
     workers = workers or os.cpu_count() or 1
     out = _check_out(out_dir)
-    agent = make_agent(agent_name)
+    agent = None if agent_name in LEARNED else make_agent(agent_name)
+    if backend == "cpu" and getattr(agent, "functional_only", False):
+        raise InputError(agent_name, "plans on the MJX simulator state; use --backend mjx")
+    if backend == "mjx" and agent is not None:
+        from coronarybench.eval.functional import has_functional_policy
+
+        if not has_functional_policy(agent):
+            raise InputError(
+                agent_name, "has no functional policy for the MJX backend; use --backend cpu"
+            )
     overrides = _overrides(settings)
     if max_steps is not None:
         overrides["max_steps"] = max_steps
     if motion is not None:
         overrides["motion"] = motion
     env_args = dict(dataset=dataset, split=split, n_cases=n_cases, data_dir=data_dir, **overrides)
-    env = CoronaryNavEnv(render_mode="rgb_array" if video else None, **env_args)
+    if backend == "mjx":
+        from coronarybench.tasks.coronary_nav_mjx import CoronaryNavMjx
+
+        env = CoronaryNavMjx(**env_args)
+    else:
+        from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+        env = CoronaryNavEnv(render_mode="rgb_array" if video else None, **env_args)
     names = env.cases.names
     chosen = [env.cases.index(c) for c in case_names] if case_names else list(range(len(names)))
     if n_targets > env.config.n_targets:
@@ -152,9 +233,30 @@ def run(
             "seed": seed,
         },
     }
-    final = out / f"{_slug(agent_name)}_{_slug(dataset)}_{split}_s{seed}.json"
-    journal = Journal(final.with_suffix(".partial.jsonl"), {"agent": agent_name, **config}, resume)
+    if backend != "cpu":
+        config["protocol"]["backend"] = backend
     console = Console(stderr=True)
+    training = None
+    agent_kwargs: dict[str, Any] = {}
+    if agent_name in LEARNED:
+        if train_steps is not None:
+            train_env = dict(env_args, dataset=train_dataset, split=train_split)
+            train_env["n_cases"] = train_cases
+            folder = Path(log_dir) if log_dir else out / f"{_slug(agent_name)}_train"
+            agent, policy_file, training, config["agent"] = train_policy(
+                agent_name, train_steps, train_env, num_envs, folder, resume,
+                _overrides(train_settings), seed, None if quiet else console,
+            )  # fmt: skip
+        else:
+            agent = make_agent(agent_name, checkpoint=checkpoint)
+            policy_file, training = Path(checkpoint), checkpoint_training(checkpoint)
+            config["agent"] = {"checkpoint": str(policy_file)}
+        config["agent"]["sha256"] = training["checkpoint"]["sha256"]
+        agent_kwargs = {"checkpoint": str(policy_file)}
+    tag = "" if backend == "cpu" else f"_{backend}"  # a CPU and an MJX run can share --out
+    final = out / f"{_slug(agent_name)}_{_slug(dataset)}_{split}_s{seed}{tag}.json"
+    journal = Journal(final.with_suffix(".partial.jsonl"), {"agent": agent_name, **config}, resume)
+    timings: dict[str, float] = {}
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -175,10 +277,18 @@ def run(
             sr = sum(e.success for e in done) / len(done)
             bar.update(task, advance=1, sr=f"{sr:.0%}")
 
-        if workers > 1 and not video:
-            episodes = evaluate_parallel(
+        if backend == "mjx":
+            from coronarybench.eval.functional import evaluate_functional, functional_policy
+
+            policy, init_carry = functional_policy(agent, env)
+            evaluate_functional(
+                env, policy, init_carry, protocol, names, batch=batch, on_episode=tick,
+                skip=set(journal.done), timings=timings,
+            )  # fmt: skip
+        elif workers > 1 and not video:
+            evaluate_parallel(
                 partial(CoronaryNavEnv, **env_args),
-                partial(make_agent, agent_name),
+                partial(make_agent, agent_name, **agent_kwargs),
                 protocol,
                 names,
                 workers,
@@ -190,9 +300,13 @@ def run(
             evaluate(runner, agent, protocol, names, on_episode=tick, skip=set(journal.done))
     keys = [(names[c], k, t) for c, k, t in episode_keys(protocol)]
     episodes = [journal.done[k][0] for k in keys]
-    extra = [journal.done[k][1] for k in keys]
-    config["protocol"]["workers"] = workers
-    doc = make_results(agent_name, dataset, split, config, episodes, {"episode_metrics": extra})
+    extra: dict[str, Any] = {"episode_metrics": [journal.done[k][1] for k in keys]}
+    if backend == "mjx":
+        config["protocol"]["batch"] = batch
+        extra["timing"] = timings  # compile_s, run_s, batches, env_steps (empty if all resumed)
+    else:
+        config["protocol"]["workers"] = workers
+    doc = make_results(agent_name, dataset, split, config, episodes, extra, training=training)
     path = write_json_atomic(final, doc)
     journal.close(delete=True)
     _print_summary(summarise(episodes), episodes, path)

@@ -40,7 +40,7 @@ from coronarybench.sim.mjx_bank import (
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
 from coronarybench.sim.mjx_xla import CPU_XLA_FLAG, MATMUL_PRECISION, cpu_xla_flags
-from coronarybench.sim.scene import Scene
+from coronarybench.sim.scene import Scene, wire_geom_segments
 from coronarybench.sim.walls import place_local_pieces, quat_z_to
 
 __all__ = [
@@ -78,6 +78,9 @@ class SimState:
     cath_pos: jax.Array  # (3,) catheter (wire base) pose at the last placement
     cath_quat: jax.Array  # (4,)
     bad_acc: jax.Array  # bool: a substep of the last control step had a non-finite/huge qacc
+    # (n_seg,) largest wall contact force on each wire segment over the substeps of the last
+    # control step (model units; contacts are intermittent at the substep scale, see CpuSim.step)
+    seg_force: jax.Array
 
 
 @dataclass(frozen=True)
@@ -170,10 +173,9 @@ class MjxSim:
             sample_frac=np.concatenate(s_frac),
             **vars(chain_constants(m, n_seg)),
         )
-        # Wire geoms of the distal tip (NavConfig.tip_length_mm is applied by the task).
-        self.geom_segment = np.full(m.ngeom, -1)
-        for p, seg in enumerate(pool.segment):
-            self.geom_segment[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wirep{p}")] = seg
+        # Wire segment of every geom (-1: walls); the task applies NavConfig.tip_length_mm.
+        self.geom_segment = wire_geom_segments(scene, m)
+        self.n_segments = n_seg
 
     # ------------------------------------------------------------- geometry of the wire
     def chain_frames(self, qpos, base_pos, base_quat) -> tuple[jax.Array, jax.Array]:
@@ -217,10 +219,12 @@ class MjxSim:
         return ok & ~state.bad_acc
 
     def contact_forces(self, state: SimState) -> tuple[jax.Array, jax.Array]:
-        """Per contact |force| (normal + friction, model units) and the wire segment of it."""
+        """Per contact |force| (normal + friction, model units) and its wire segment, now."""
+        return self._contact_forces(state.data)
+
+    def _contact_forces(self, d) -> tuple[jax.Array, jax.Array]:
         from mujoco.mjx._src import support
 
-        d = state.data
         force, idx = support.contact_force_dim(self.mx, d, 3)
         geom = d._impl.contact.geom[idx]
         seg = jnp.asarray(self.geom_segment)[geom]
@@ -339,6 +343,7 @@ class MjxSim:
             cath_pos=jnp.zeros(3, self.dtype),
             cath_quat=jnp.zeros(4, self.dtype),
             bad_acc=jnp.bool_(False),
+            seg_force=jnp.zeros(self.n_segments, self.dtype),
         )
         _, d, cpos, cquat = self._at(arrays, self._d0, t0)
         d, state = self._placement(
@@ -373,7 +378,10 @@ class MjxSim:
             )
         d = self._mjx.step(m, d)
         bad = ~jnp.all(jnp.isfinite(d.qacc)) | (jnp.max(jnp.abs(d.qacc)) > MAX_ACC)
-        return st.replace(substep=st.substep + 1, bad_acc=st.bad_acc | bad), d
+        force, seg = self._contact_forces(d)
+        seg_force = st.seg_force.at[jnp.maximum(seg, 0)].max(jnp.where(seg >= 0, force, 0.0))
+        st = st.replace(substep=st.substep + 1, bad_acc=st.bad_acc | bad, seg_force=seg_force)
+        return st, d
 
     def step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:
         """One control step: action in [-1, 1]² -> velocity commands, `substeps` mjx.steps."""
@@ -390,6 +398,8 @@ class MjxSim:
             return self.substep(case, *carry, i), None
 
         d = state.data.replace(ctrl=ctrl)
-        st = state.replace(data=None, bad_acc=jnp.bool_(False))  # data rides in the carry
+        st = state.replace(  # data rides in the carry
+            data=None, bad_acc=jnp.bool_(False), seg_force=jnp.zeros_like(state.seg_force)
+        )
         (st, d), _ = jax.lax.scan(body, (st, d), jnp.arange(cfg.substeps, dtype=jnp.int32))
         return st.replace(data=d)  # the catheter pose is that of the last substep (time(st))

@@ -1,13 +1,24 @@
-"""`coronarybench run`: a tiny evaluation writes a valid results file; bad input exits 2."""
+"""`coronarybench run`: a tiny evaluation writes a valid results file; bad input exits 2.
+
+Learned agents (--checkpoint, --train-steps) and the MJX backend: one subprocess runs the
+MJX evaluation (a short wire keeps its compile at ~30-60 s on 2 cores); training is tested
+through `_train_policy` on PointReach (the CLI's MJX training compiles for minutes on CPU).
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 
 import pytest
 
 from coronarybench.cli import main
-from coronarybench.eval.results import load_results
+from coronarybench.errors import InputError
+from coronarybench.eval.results import file_sha256, load_results
+
+SHORT_WIRE = ["--set", "sim_wire_length_mm=25", "--set", "sim_segment_max_mm=12"]
 
 
 def _run(argv, capsys):
@@ -48,9 +59,19 @@ def test_tiny_run_writes_results(tmp_path, capsys):
         (["--case", "shape:curved"], "unknown case"),
         (["--targets", "16"], "at most 15 targets"),
         (["--set", "bogus=1"], "unknown field"),
+        (["--agent", "sac"], "needs --checkpoint FILE (a trained policy) or --train-steps N"),
+        (["--agent", "td3", "--checkpoint", "x", "--train-steps", "8"], "not both"),
+        (["--agent", "td3", "--train-steps", "0"], "must be >= 1"),
+        (["--agent", "expert", "--train-steps", "8"], "are for sac, td3"),
+        (["--agent", "td3", "--checkpoint", "nope.msgpack"], "no such agent file"),
+        (["--agent", "expert", "--backend", "mjx"], "no functional policy"),
+        (["--backend", "mjx", "--video", "v.mp4"], "use --backend cpu"),
+        (["--agent", "cem-mpc"], "use --backend mjx"),
+        (["--backend", "mjx", "--batch", "0"], "must be >= 1"),
     ],
 )
-def test_bad_input_exits_2(tmp_path, capsys, extra, needle):
+def test_bad_input_exits_2(tmp_path, capsys, monkeypatch, extra, needle):
+    monkeypatch.delenv("XLA_FLAGS", raising=False)  # the mjx options set it; restore after
     argv = ["run", "--dataset", "shape:straight", "--out", str(tmp_path), *extra]
     code, _, err = _run(argv, capsys)
     assert code == 2
@@ -132,3 +153,125 @@ def test_resume_skips_journaled_episodes(tmp_path, capsys):
     (out / "expert_shape-straight_test_s0.partial.jsonl").write_text(rows[0] + "\n")
     code, _, err = _run([*base, "--max-steps", "11", "--out", str(out), "--resume"], capsys)
     assert code == 2 and "another config" in err
+
+
+# ----------------------------------------------------------------------------- learned agents
+def _td3_file(path):
+    """An untrained TD3 policy of CoronaryNav's observation size, saved as an agent file."""
+    import jax
+
+    from coronarybench.agents.learned import LearnedAgent
+    from coronarybench.agents.td3 import TD3, default_config
+    from coronarybench.tasks.config import default_config as nav_config
+
+    n = nav_config().obs_size
+    learner = TD3(n, 2, default_config(hidden=(8, 8)))
+    params = learner.policy_params(learner.init(jax.random.PRNGKey(0)))
+    LearnedAgent("td3", params, n, 2, learner.config.to_dict()).save(path)
+    return path
+
+
+def test_mjx_backend_gives_the_cpu_records(tmp_path, capsys):
+    """--backend mjx (a subprocess: the CLI sets XLA_FLAGS itself before JAX starts) writes
+    the CPU path's schema, and with the same checkpoint, seeds and no roll the same episodes
+    (float32 vs float64: RD within 1e-3)."""
+    ckpt = str(_td3_file(tmp_path / "td3.msgpack"))
+    base = ["run", "--agent", "td3", "--checkpoint", ckpt, "--dataset", "shape:straight"]
+    base += ["--targets", "2", "--trials", "1", "--max-steps", "3", "--motion", "static"]
+    base += ["--set", "random_initial_rotation=false", *SHORT_WIRE, "--quiet"]
+    code, _, err = _run([*base, "--out", str(tmp_path / "cpu")], capsys)
+    assert code == 0, err
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    argv = [sys.executable, "-m", "coronarybench.cli", *base, "--backend", "mjx", "--batch", "4"]
+    proc = subprocess.run(
+        [*argv, "--out", str(tmp_path / "mjx")], env=env, capture_output=True, text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    name = "td3_shape-straight_test_s0.json"
+    cpu = json.loads((tmp_path / "cpu" / name).read_text())
+    mjx_file = tmp_path / "mjx" / name.replace(".json", "_mjx.json")
+    mjx = json.loads(mjx_file.read_text())
+    load_results(mjx_file)  # a valid results file
+    assert set(cpu) | {"timing"} == set(mjx) and set(cpu["summary"]) == set(mjx["summary"])
+    assert mjx["config"]["protocol"]["backend"] == "mjx" and mjx["config"]["protocol"]["batch"] == 4
+    assert mjx["timing"]["compile_s"] > 0 and mjx["timing"]["batches"] == 1
+    assert mjx["config"]["task"] == cpu["config"]["task"]
+    sha = file_sha256(ckpt)
+    assert cpu["training"] == mjx["training"] and mjx["training"]["checkpoint"]["sha256"] == sha
+    assert mjx["training"]["env_steps"] == -1  # a bare agent file: provenance unknown
+    assert cpu["config"]["agent"] == mjx["config"]["agent"] == {"checkpoint": ckpt, "sha256": sha}
+    assert len(mjx["episodes"]) == 2
+    for a, b in zip(cpu["episodes"], mjx["episodes"], strict=True):
+        assert set(a) == set(b)
+        for k in ("case", "target", "trial", "steps", "success", "sim_error"):
+            assert a[k] == b[k], k
+        for k in ("relative_distance", "procedure_time_s", "max_tip_force_n"):
+            assert b[k] == pytest.approx(a[k], abs=1e-3), k
+    for a, b in zip(cpu["episode_metrics"], mjx["episode_metrics"], strict=True):
+        assert set(a) == set(b) and a["sim_error_reason"] == b["sim_error_reason"]
+        assert b["initial_path_mm"] == pytest.approx(a["initial_path_mm"], abs=1e-3)
+
+
+def test_train_configs_from_options():
+    from coronarybench.cli.training import train_configs as _train_configs
+
+    cfg, learner = _train_configs("sac", 100, 4, 7, {"hidden": "32,16", "warmup_steps": 8})
+    assert (cfg.total_env_steps, cfg.num_envs, cfg.seed, cfg.warmup_steps) == (100, 4, 7, 8)
+    assert cfg.replay_capacity == 128  # every transition fits: 13 iterations of 4 x 8
+    assert learner == {"hidden": (32, 16)}
+    cfg, learner = _train_configs("td3", 10**8, 64, 0, {"hidden": 64, "seed": 3})
+    assert cfg.replay_capacity == 1_000_000 and cfg.seed == 3 and learner == {"hidden": (64,)}
+    with pytest.raises(InputError, match="unknown field 'bogus'"):
+        _train_configs("td3", 10, 2, 0, {"bogus": 1})
+    with pytest.raises(InputError, match="unknown field 'init_alpha'"):
+        _train_configs("td3", 10, 2, 0, {"init_alpha": 0.1})  # a SAC field
+
+
+def test_train_policy_writes_policy_and_its_record(tmp_path, monkeypatch):
+    """Training (PointReach standing in for CoronaryNavMjx) saves policy.msgpack and its
+    training block in policy.json; --checkpoint reads that block back (or a training
+    checkpoint's counters, or nothing for a bare file); a resume of a finished run keeps it."""
+    import shutil
+
+    import coronarybench.tasks.coronary_nav_mjx as nav_mjx
+    from coronarybench.cli.training import checkpoint_training as _checkpoint_training
+    from coronarybench.cli.training import train_policy as _train_policy
+    from coronarybench.tasks.cases import CaseSet
+    from coronarybench.tasks.point_reach import PointReach
+
+    made = []
+
+    class FakeNav(PointReach):
+        def __init__(self, **kwargs):
+            super().__init__(easy=True)
+            self.cases = CaseSet(["a", "b"], [None, None])
+            made.append(kwargs)
+
+    monkeypatch.setattr(nav_mjx, "CoronaryNavMjx", FakeNav)
+    settings = {"chunk_steps": 2, "updates_per_chunk": 1, "warmup_steps": 4, "batch_size": 4}
+    settings |= {"hidden": "8,8", "eval_episodes": 2, "log_every": 8}
+    env_args = {"dataset": "synthetic", "split": "train", "n_cases": None, "max_steps": 5}
+    log = tmp_path / "log"
+    agent, policy, block, cfg = _train_policy("td3", 16, env_args, 2, log, False, settings, 0, None)
+    assert made == [env_args] and policy == log / "policy.msgpack"
+    assert agent.learner.obs_size == 4 and agent.learner.config.hidden == (8, 8)
+    assert (block["env_steps"], block["updates"]) == (16, 3)  # 4 iterations, 1 of warm-up
+    assert block["device"].startswith("cpu") and block["wall_time_s"] > 0
+    assert block["checkpoint"] == {"path": str(policy), "sha256": file_sha256(policy)}
+    assert block["train_dataset"] == "synthetic" and block["train_split"] == "train"
+    assert cfg["train"]["replay_capacity"] == 16 and cfg["train_cases"] == ["a", "b"]
+    assert cfg["learner"]["hidden"] == [8, 8] and cfg["train"]["num_envs"] == 2
+    assert _checkpoint_training(policy) == json.loads(json.dumps(block))
+    ckpt = _checkpoint_training(log / "checkpoint.msgpack")
+    assert (ckpt["env_steps"], ckpt["updates"], ckpt["device"]) == (16, 3, "unknown")
+    bare = shutil.copy(policy, tmp_path / "bare.msgpack")
+    assert _checkpoint_training(bare)["env_steps"] == -1
+    assert _checkpoint_training(bare)["checkpoint"]["sha256"] == block["checkpoint"]["sha256"]
+    again = _train_policy("td3", 16, env_args, 2, log, True, settings, 0, None)
+    assert again[2] == json.loads(json.dumps(block))  # same weights: the first run's record
+    # A stale record (another file's hash) is not used.
+    side = json.loads((log / "policy.json").read_text())
+    side["checkpoint"]["sha256"] = "0" * 64
+    (log / "policy.json").write_text(json.dumps(side))
+    assert _checkpoint_training(policy)["env_steps"] == -1

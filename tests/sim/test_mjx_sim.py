@@ -162,11 +162,21 @@ def parity() -> dict:
     div = [float(np.abs(np.asarray(points(state)) - cpu.wire_points()).max())]
     force_of = jax.jit(lambda st: jnp.max(sim.contact_forces(st)[0], initial=0.0))
     pen_cpu, pen_mjx, finite, force_cpu, force_mjx = [], [], [], [], []
+    peak_cpu, peak_mjx = [], []
     f6 = np.zeros(6)
     t_mjx = t_cpu = 0.0
+
+    def contact_max() -> float:
+        forces = [0.0]
+        for i in range(cpu.data.ncon):  # every contact is wire-wall
+            mujoco.mj_contactForce(cpu.model, cpu.data, i, f6)
+            forces.append(float(np.linalg.norm(f6[:3])))
+        return max(forces)
+
     for a in _random_actions(PARITY_STEPS):
         t3 = time.perf_counter()
-        cpu.step(a)
+        peak = [0.0]
+        cpu.step(a, lambda peak=peak: peak.append(contact_max()))
         t4 = time.perf_counter()
         state = jax.block_until_ready(step(bank, state, jnp.asarray(a)))
         t_mjx += time.perf_counter() - t4
@@ -175,12 +185,10 @@ def parity() -> dict:
         pen_cpu.append(cpu.penetration())
         pen_mjx.append(float(pen(bank, state)))
         finite.append(bool(cpu.is_finite()) and bool(finite_of(state)))
-        forces = [0.0]
-        for i in range(cpu.data.ncon):  # every contact is wire-wall
-            mujoco.mj_contactForce(cpu.model, cpu.data, i, f6)
-            forces.append(float(np.linalg.norm(f6[:3])))
-        force_cpu.append(max(forces))
+        force_cpu.append(contact_max())
         force_mjx.append(float(force_of(state)))
+        peak_cpu.append(max(peak))
+        peak_mjx.append(float(state.seg_force.max()))
     return {
         "divergence_mm": div,
         "pen_cpu": pen_cpu,
@@ -188,6 +196,8 @@ def parity() -> dict:
         "finite": finite,
         "force_cpu": force_cpu,
         "force_mjx": force_mjx,
+        "peak_cpu": peak_cpu,
+        "peak_mjx": peak_mjx,
         "insertion_mm": cpu.insertion,
         "reset_compile_s": t1 - t0,
         "step_compile_s": t2 - t1,
@@ -231,6 +241,10 @@ def test_parity_with_cpu_mujoco_float64():
     f_cpu, f_mjx = np.asarray(out["force_cpu"]), np.asarray(out["force_mjx"])
     assert f_cpu[:EXACT_STEPS].max() > 0.0
     np.testing.assert_allclose(f_mjx[:EXACT_STEPS], f_cpu[:EXACT_STEPS], rtol=1e-4, atol=1e-3)
+    # ... and so do the largest forces over each control step's substeps (SimState.seg_force).
+    p_cpu, p_mjx = np.asarray(out["peak_cpu"]), np.asarray(out["peak_mjx"])
+    assert p_cpu[:EXACT_STEPS].max() > 0.0 and np.all(p_cpu >= f_cpu)
+    np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=1e-4, atol=1e-3)
     assert div.max() < PARITY_TOL_MM
     assert max(out["pen_mjx"]) < 0.2  # MJX keeps the wire inside as CPU does
 

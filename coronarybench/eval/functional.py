@@ -1,0 +1,241 @@
+"""The evaluation protocol on a functional (MJX) env: batches of episodes in one jitted program.
+
+`evaluate_functional` runs the same (case, target, trial) grid as `protocol.evaluate`, seeded
+the same way (`trial_seed`), but ``batch`` episodes at a time: a vmapped reset with explicit
+case and target ids, then a ``lax.while_loop`` of a vmapped env + policy step until every
+episode of the batch is done. Finished episodes are frozen (their state is kept, no
+auto-reset), so their final metrics are those of their last step.
+
+A *functional policy* is ``policy(state, carry, key) -> (action, carry)`` for one unbatched
+env State, with ``init_carry()`` giving the carry of a fresh episode (e.g. a CEM-MPC mean
+plan; a feed-forward policy carries nothing). `functional_policy` makes one from an agent:
+its own ``functional_policy(env)`` if it has one, the deterministic actor of a trained SAC /
+TD3 agent, or uniform random actions. Duck-typed: eval imports neither tasks nor agents.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Collection, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from coronarybench.errors import InputError
+from coronarybench.eval.protocol import Protocol, episode_keys, trial_seed
+from coronarybench.eval.results import Episode
+
+FunctionalPolicy = Callable[[Any, Any, jax.Array], tuple[jax.Array, Any]]
+
+# Final-step metrics an env must provide for an Episode record (as the CPU env's).
+EPISODE_METRICS = (
+    "success",
+    "relative_distance",
+    "steps",
+    "procedure_time_s",
+    "max_tip_force_n",
+    "sim_error",
+)
+
+
+def evaluate_functional(
+    env: Any,
+    policy: FunctionalPolicy,
+    init_carry: Callable[[], Any] | Any,
+    protocol: Protocol,
+    case_names: Sequence[str],
+    batch: int = 128,
+    on_episode: Callable[[Episode, dict[str, Any]], None] | None = None,
+    skip: Collection[tuple[str, int, int]] = (),
+    max_steps: int | None = None,
+    timings: dict[str, float] | None = None,
+) -> list[Episode]:
+    """Run every (case, target, trial) of `protocol` but those in `skip`, `batch` at a time.
+
+    `env` has ``reset(key, case_id, target_id)`` and ``step(state, action)`` (CoronaryNavMjx);
+    episode (c, k, t) is reset with ``PRNGKey(trial_seed(protocol.seed, case_names[c], k, t))``
+    and its policy draws keys from ``fold_in(that key, 1)``, so a record does not depend on
+    the batch it ran in. `init_carry` is a callable (or a fixed pytree). The loop stops after
+    `max_steps` steps (default ``env.config.max_steps``, where the env truncates anyway).
+    The last batch is padded with copies of its last episode; the pads are dropped.
+
+    Records come back in the protocol's order; `on_episode(episode, metrics)` gets each with
+    the env's final metrics (floats) plus ``sim_error_reason`` (from the ``error/*``
+    metrics, worded as the CPU env). ``compute_time_s`` is the batch's wall time divided by
+    the batch size: the policy's own share of a fused env + policy step is not measurable
+    per env, so it includes the physics and is comparable only between batched runs.
+    `timings` (if given) receives compile_s, run_s, batches, and env_steps (steps of all
+    envs of every batch, pads and frozen envs included).
+    """
+    if batch < 1:
+        raise InputError("batch", f"must be >= 1, got {batch}")
+    names = list(case_names)
+    todo = [(c, k, t) for c, k, t in episode_keys(protocol) if (names[c], k, t) not in skip]
+    if not todo:
+        return []
+    if max_steps is None:
+        max_steps = getattr(getattr(env, "config", None), "max_steps", None)
+        if max_steps is None:
+            raise InputError(type(env).__name__, "env has no config.max_steps; pass max_steps")
+    b = min(batch, len(todo))
+    t0 = time.perf_counter()
+    spec = jax.ShapeDtypeStruct((b,), jnp.int32)
+    run = jax.jit(_batch_runner(env, policy, init_carry, int(max_steps)))
+    run = run.lower(spec, spec, spec).compile()
+    stats = {"compile_s": time.perf_counter() - t0, "run_s": 0.0, "batches": 0, "env_steps": 0}
+    out: list[Episode] = []
+    for start in range(0, len(todo), b):
+        chunk = todo[start : start + b]
+        rows = chunk + [chunk[-1]] * (b - len(chunk))
+        seeds = np.array([trial_seed(protocol.seed, names[c], k, t) for c, k, t in rows])
+        cases = np.array([c for c, _, _ in rows], np.int32)
+        targets = np.array([k for _, k, _ in rows], np.int32)
+        t0 = time.perf_counter()
+        metrics, n_steps = jax.device_get(run(seeds.astype(np.int32), cases, targets))
+        wall = time.perf_counter() - t0
+        stats["run_s"] += wall
+        stats["batches"] += 1
+        stats["env_steps"] += int(n_steps) * b
+        for i, (c, k, t) in enumerate(chunk):
+            m = {key: float(v[i]) for key, v in metrics.items()}
+            m["sim_error_reason"] = sim_error_reason(m)
+            ep = _episode(m, names[c], k, t, wall / b, type(env).__name__)
+            out.append(ep)
+            if on_episode is not None:
+                on_episode(ep, m)
+    if timings is not None:
+        timings.update(stats)
+    return out
+
+
+def _batch_runner(env: Any, policy: FunctionalPolicy, init_carry: Any, max_steps: int):
+    """run(seeds, cases, targets) -> (final metrics of every env, loop steps taken)."""
+
+    def fresh_carry():
+        return init_carry() if callable(init_carry) else init_carry
+
+    def reset_one(seed, case, target):
+        key = jax.random.PRNGKey(seed)
+        return env.reset(key, case, target), fresh_carry(), jax.random.fold_in(key, 1)
+
+    def step_one(state, carry, key):
+        key, k_act = jax.random.split(key)
+        action, new_carry = policy(state, carry, k_act)
+        new_state = env.step(state, action)
+        done = state.done > 0  # finished before this step: keep it as it was
+        keep = lambda old, new: jnp.where(done, old, new)  # noqa: E731
+        return jax.tree.map(keep, state, new_state), jax.tree.map(keep, carry, new_carry), key
+
+    def run(seeds, cases, targets):
+        state, carry, keys = jax.vmap(reset_one)(seeds, cases, targets)
+
+        def cond(loop):
+            t, s, _, _ = loop
+            return (t < max_steps) & ~jnp.all(s.done > 0)
+
+        def body(loop):
+            t, s, c, k = loop
+            return (t + 1, *jax.vmap(step_one)(s, c, k))
+
+        t, state, _, _ = jax.lax.while_loop(cond, body, (jnp.int32(0), state, carry, keys))
+        return dict(state.metrics), t
+
+    return run
+
+
+def _episode(m: dict[str, float], case: str, k: int, t: int, compute: float, env: str) -> Episode:
+    missing = [key for key in EPISODE_METRICS if key not in m]
+    if missing:
+        raise InputError(env, f"final metrics lack {', '.join(missing)}")
+    return Episode(
+        case=case,
+        target=int(k),
+        trial=int(t),
+        success=bool(m["success"] > 0.5),
+        relative_distance=float(m["relative_distance"]),
+        steps=int(round(m["steps"])),
+        procedure_time_s=float(m["procedure_time_s"]),
+        compute_time_s=float(compute),
+        sim_error=bool(m["sim_error"] > 0.5),
+        max_tip_force_n=float(m["max_tip_force_n"]),
+    )
+
+
+def sim_error_reason(m: dict[str, float]) -> str:
+    """The CPU env's wording of the final step's simulation error ("" when there is none)."""
+    if m.get("error/nonfinite", 0.0) > 0.5:
+        return "non-finite state"
+    if m.get("error/outside", 0.0) > 0.5:
+        return f"wire {m.get('penetration_mm', float('nan')):.2f} mm outside the lumen"
+    if m.get("error/force", 0.0) > 0.5:
+        return f"wall force {m.get('wall_force_n', float('nan')):.2f} N over the limit"
+    return ""
+
+
+# ----------------------------------------------------------------------------- policies
+def no_carry() -> jax.Array:
+    """The carry of a policy without episode state."""
+    return jnp.zeros((), jnp.float32)
+
+
+def learned_policy(agent: Any) -> tuple[FunctionalPolicy, Callable[[], Any]]:
+    """The deterministic policy (tanh of the actor mean) of a LearnedAgent (SAC / TD3).
+
+    Uses ``agent.learner.act(params, obs, key, deterministic=True)`` on ``state.obs``, as
+    ``LearnedAgent.act`` does on the CPU env's observation; the parameters are closed over.
+    """
+    learner, params = agent.learner, agent.params
+    n_obs = int(learner.obs_size)
+
+    def policy(state, carry, key):
+        if state.obs.shape[-1:] != (n_obs,):  # a trace-time check (shapes are static)
+            raise InputError(agent.name, f"observation {state.obs.shape}, expected ({n_obs},)")
+        a = learner.act(params, state.obs, key, deterministic=True)
+        return jnp.asarray(a, jnp.float32), carry
+
+    return policy, no_carry
+
+
+def random_policy(action_size: int = 2) -> tuple[FunctionalPolicy, Callable[[], Any]]:
+    """Uniform actions in [-1, 1] (the RandomAgent's floor), drawn from the episode's keys."""
+
+    def policy(state, carry, key):
+        return jax.random.uniform(key, (action_size,), jnp.float32, -1.0, 1.0), carry
+
+    return policy, no_carry
+
+
+def has_functional_policy(agent: Any) -> bool:
+    """Whether `functional_policy` can make a policy of `agent` (checked before building envs)."""
+    name = getattr(agent, "name", type(agent).__name__)
+    learned = hasattr(agent, "learner") and hasattr(agent, "params")
+    return hasattr(agent, "functional_policy") or learned or name == "random"
+
+
+def functional_policy(agent: Any, env: Any) -> tuple[FunctionalPolicy, Callable[[], Any]]:
+    """(policy, init_carry) of `agent` for `env`, or InputError if it has no functional form.
+
+    An agent's own ``functional_policy(env)`` (CEM-MPC) may return ``(policy, init_carry)``
+    or a callable policy with an ``init_carry`` attribute (else the agent's ``init_carry``).
+    """
+    name = getattr(agent, "name", type(agent).__name__)
+    own = getattr(agent, "functional_policy", None)
+    if own is not None:
+        made = own(env)
+        if isinstance(made, tuple) and len(made) == 2:
+            return made
+        init = getattr(made, "init_carry", None) or getattr(agent, "init_carry", None)
+        if callable(made) and init is not None:
+            return made, init
+        raise InputError(
+            name, "functional_policy(env) gave neither (policy, init_carry) nor a policy"
+        )
+    if hasattr(agent, "learner") and hasattr(agent, "params"):
+        return learned_policy(agent)
+    if name == "random":
+        return random_policy(int(getattr(env, "action_size", 2)))
+    raise InputError(
+        name, "has no functional policy for the MJX backend; evaluate it with --backend cpu"
+    )
