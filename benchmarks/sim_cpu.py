@@ -45,9 +45,18 @@ def _cases(names: list[str]):
 def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: int = 0) -> dict:
     """`steps` random-action control steps; keep_going: reset after NaN (and every `episode`
     steps if > 0) instead of stopping, so one run counts every NaN."""
+    import mujoco
+
     rng = np.random.default_rng(seed)
     a = np.zeros(2)
     pens, fail, n_nan = [], None, 0
+    f6, peak = np.zeros(6), [0.0]
+
+    def sample_force() -> None:  # every contact of the local mode is wire-wall
+        for i in range(sim.data.ncon):
+            mujoco.mj_contactForce(sim.model, sim.data, i, f6)
+            peak[0] = max(peak[0], float(np.linalg.norm(f6[:3])) * 1e-6)  # g·mm/s² -> N
+
     t0 = time.perf_counter()
     for k in range(steps):
         if k % 4 == 0:
@@ -55,7 +64,7 @@ def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: i
             a[0] = 0.3 + 0.7 * abs(a[0]) if rng.uniform() < 0.75 else -abs(a[0])
         if episode > 0 and k > 0 and k % episode == 0:
             sim.reset()
-        sim.step(a)
+        sim.step(a, sample_force)
         if not sim.is_finite():
             n_nan += 1
             fail = k if fail is None else fail
@@ -79,6 +88,7 @@ def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: i
         "fail": fail,
         "n_nan": n_nan,
         "max_pen": float(p.max()),
+        "max_force_n": peak[0],
         "p99_pen": float(np.quantile(p, 0.99)),
         "frac_over_0.2": float(np.mean(p > 0.2)),
         "wall_s": wall,
@@ -98,6 +108,7 @@ def _job(job: tuple) -> tuple:
         iterations=args.iterations,
         ls_iterations=args.ls_iterations,
         end_fade=fade,
+        **_settings(args.set),
     )
     motion = MotionSpec.static() if args.static else MotionSpec()
     free = build_scene(None, load_guidewire(args.wire), motion, config)  # one model, every case
@@ -106,6 +117,16 @@ def _job(job: tuple) -> tuple:
     r = run(sim, steps, args.seed + 1000 * chunk, args.keep_going, args.episode)
     r["pens"] = None
     return (sub, fade, config.timestep, name, chunk, r)
+
+
+def _settings(pairs: list[str]) -> dict:
+    """SimConfig overrides from `field=value` (numbers; ':' separates tuple items)."""
+    out = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        items = [float(v) if "." in v or "e" in v else int(v) for v in value.split(":")]
+        out[key] = tuple(items) if len(items) > 1 else items[0]
+    return out
 
 
 def _merge(parts: list[dict], substeps: int) -> dict:
@@ -118,6 +139,7 @@ def _merge(parts: list[dict], substeps: int) -> dict:
         "fail": min(fails) if fails else None,
         "n_nan": sum(p["n_nan"] for p in parts),
         "max_pen": max(p["max_pen"] for p in parts),
+        "max_force_n": max(p["max_force_n"] for p in parts),
         "p99_pen": max(p["p99_pen"] for p in parts),
         "frac_over_0.2": sum(p["frac_over_0.2"] * p["steps"] for p in parts) / max(n, 1),
         "ctrl_per_s": n / wall,
@@ -141,6 +163,7 @@ def main() -> None:
     ap.add_argument("--piece-mm", type=float, default=SimConfig.piece_mm)
     ap.add_argument("--iterations", type=int, default=SimConfig.iterations)
     ap.add_argument("--ls-iterations", type=int, default=SimConfig.ls_iterations)
+    ap.add_argument("--set", action="append", default=[], help="SimConfig field=value (repeatable)")
     ap.add_argument("--keep-going", action="store_true", help="reset after NaN, count them")
     ap.add_argument("--episode", type=int, default=0, help="reset every N control steps")
     ap.add_argument(
@@ -175,14 +198,15 @@ def main() -> None:
     print(
         f"\nwire {args.wire}, {free.chain.n_segments} segments, nv {m.nv}, "
         f"{free.pool.n_pieces} wall pieces, motion {'off' if args.static else 'on'}, "
-        f"{args.steps} control steps per case, seed {args.seed}, {args.workers} workers\n"
+        f"{args.steps} control steps per case, seed {args.seed}, {args.workers} workers, "
+        f"settings {_settings(args.set) or 'default'}\n"
     )
     print(
         "| substeps | dt (ms) | end fade | case | steps run | first unstable | NaN count "
-        "| max pen (mm) | p99 pen (mm) "
-        "| frac > 0.2 mm | control steps/s | physics steps/s | real-time factor |"
+        "| max pen (mm) | p99 pen (mm) | frac > 0.2 mm | max contact force (N) "
+        "| control steps/s | physics steps/s | real-time factor |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (sub, fade, dt, name), parts in groups.items():
         r = _merge(parts, sub)
         fail = "-" if r["fail"] is None else str(r["fail"])
@@ -190,7 +214,8 @@ def main() -> None:
             f"| {sub} | {dt * 1e3:.2f} | {fade[0]:g}-{fade[1]:g} | {name} | {r['steps']} | "
             f"{fail} | "
             f"{r['n_nan']} | {r['max_pen']:.3f} | "
-            f"{r['p99_pen']:.3f} | {r['frac_over_0.2']:.3f} | {r['ctrl_per_s']:.1f} | "
+            f"{r['p99_pen']:.3f} | {r['frac_over_0.2']:.3f} | {r['max_force_n']:.2f} | "
+            f"{r['ctrl_per_s']:.1f} | "
             f"{r['phys_per_s']:.0f} | {r['rtf']:.2f} |"
         )
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coronarybench.sim import CpuSim, MotionSpec, build_scene, load_guidewire
+from coronarybench.sim.contact_load import control_step_load
 from coronarybench.sim.scene import wire_geom_segments
 from coronarybench.tasks import nav_math
 from coronarybench.tasks.config import NavConfig
@@ -58,13 +59,15 @@ class NavSim:
         self._rot_qpos = int(
             m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
         )
-        # Wire geoms and which of them form the distal `tip_length_mm` (tip force / contact).
+        # Wire segment of every geom (-1: walls) and the segments of the distal `tip_length_mm`.
         lengths = np.asarray(scene.chain.length)
         from_tip = np.cumsum(lengths[::-1])[::-1] - lengths  # distance tip -> segment's distal end
-        seg = wire_geom_segments(scene, m)
-        self._wire_geom = seg >= 0
-        self._tip_geom = self._wire_geom & (from_tip[np.maximum(seg, 0)] < config.tip_length_mm)
+        self._geom_seg = wire_geom_segments(scene, m)
+        self._wire_geom = self._geom_seg >= 0
+        self._tip_seg = from_tip < config.tip_length_mm
+        self._tip_geom = self._wire_geom & self._tip_seg[np.maximum(self._geom_seg, 0)]
         self._force = np.zeros(6)
+        self._substep_forces: list[np.ndarray] = []
         self._step_forces = (0.0, 0.0)
 
     def target(self, node: int) -> Target:
@@ -93,17 +96,28 @@ class NavSim:
         return float(rem), int(j)
 
     def step(self, action: np.ndarray) -> None:
-        """One control step; the contact forces are sampled after every substep."""
-        self._step_forces = (0.0, 0.0)
+        """One control step; contact forces are sampled after every substep (contact_forces)."""
+        self._substep_forces.clear()
         self.sim.step(action, self._sample_forces)
+        load = control_step_load(np, np.asarray(self._substep_forces), self.config.sim.force_cap_n)
+        self._step_forces = (float(load.max()), float(load[self._tip_seg].max(initial=0.0)))
 
     def _sample_forces(self) -> None:
-        wall, tip = self.instant_contact_forces()
-        self._step_forces = (max(self._step_forces[0], wall), max(self._step_forces[1], tip))
+        d, m = self.sim.data, self.sim.model
+        now = np.zeros(len(self._tip_seg))
+        for i in range(d.ncon):
+            c = d.contact[i]
+            seg = max(self._geom_seg[c.geom1], self._geom_seg[c.geom2])
+            if seg >= 0:
+                self._mj.mj_contactForce(m, d, i, self._force)
+                now[seg] = max(now[seg], float(np.linalg.norm(self._force[:3])) * UN_TO_N)
+        self._substep_forces.append(now)
 
     def contact_forces(self) -> tuple[float, float]:
-        """(max wall contact force on the wire, max on the distal tip) in N over the substeps
-        of the last control step (0 before the first)."""
+        """(wall load on the wire, on the distal tip) in N over the last control step: per wire
+        segment the capped mean of its largest contact force of every substep
+        (contact_load.control_step_load, which says why), then the largest segment. The MJX
+        backend's SimState.seg_force is the same quantity."""
         return self._step_forces
 
     def instant_contact_forces(self) -> tuple[float, float]:

@@ -55,6 +55,9 @@ class SimConfig:
     # 600 mm/s); the gain itself bounds the stall force to kv·u_max.
     max_insertion_mm_s: float = 25.0
     max_rotation_rad_s: float = math.pi
+    # A 0.2 N stall force (kv 8e3) kept synthetic test/0-5 within 0.17 mm over 400 random steps
+    # (0.72 mm at 0.5 N) but not held-out test/6-9 over 2,500 (up to 2.2 mm), and it jammed the
+    # expert's wire at ~65 mm both ways; 0.5 N it is (benchmarks.md, "Drive stall force").
     insertion_kv: float = 2.0e4  # g/s: stall force 2e4 · 25 mm/s = 5e5 g·mm/s² = 0.5 N
     rotation_kv: float = 3.0e5  # g·mm²/s: stall torque 3e5 · π ≈ 1e6 g·mm²/s² = 1e-3 N·m
     # Guide catheter and start pose.
@@ -77,6 +80,10 @@ class SimConfig:
     # at n·z 0.2-0.4 on synthetic test/5 with (0.3, 0.8)); true normals at small n·z let the
     # J-tip out in narrow distal bends (1.5 mm on test/1 with (0, 0.3)).
     end_fade: tuple[float, float] = (0.3, 0.8)
+    # Contact-force metrics: substep forces are capped here before the control-step mean
+    # (contact_load.control_step_load: mass-scaled inertial transients are not loads). Above
+    # the tasks' wall-force error limit (2 N), so a sustained load over the limit still counts.
+    force_cap_n: float = 5.0
     n_around: int = 8  # full mode: boxes per ring
     gravity: bool = False  # off: the wire is light next to its stiffness (and mass-scaled)
 

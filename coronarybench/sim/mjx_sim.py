@@ -29,6 +29,7 @@ import numpy as np
 from flax import struct
 
 from coronarybench.errors import InputError
+from coronarybench.sim.contact_load import MODEL_FORCE_PER_N, control_step_load
 from coronarybench.sim.mjx_bank import (
     FAR_MM,
     CaseBank,
@@ -78,8 +79,8 @@ class SimState:
     cath_pos: jax.Array  # (3,) catheter (wire base) pose at the last placement
     cath_quat: jax.Array  # (4,)
     bad_acc: jax.Array  # bool: a substep of the last control step had a non-finite/huge qacc
-    # (n_seg,) largest wall contact force on each wire segment over the substeps of the last
-    # control step (model units; contacts are intermittent at the substep scale, see CpuSim.step)
+    # (n_seg,) wall load on each wire segment over the last control step (model units):
+    # contact_load.control_step_load of its largest contact force of every substep
     seg_force: jax.Array
 
 
@@ -353,7 +354,8 @@ class MjxSim:
         return state.replace(data=d.replace(qpos=qpos))
 
     def substep(self, case: CaseBank, st: SimState, d, i: jax.Array):
-        """One physics step with the walls placed first: (state without data, data) -> same.
+        """One physics step with the walls placed first: (state without data, data) -> same,
+        plus the (n_seg,) largest contact force on each wire segment after it.
 
         `case` is one case's arrays (`bank.case(state.case)`); `i` the substep's index in the
         control step (used by ``schedule="control"``).
@@ -379,9 +381,12 @@ class MjxSim:
         d = self._mjx.step(m, d)
         bad = ~jnp.all(jnp.isfinite(d.qacc)) | (jnp.max(jnp.abs(d.qacc)) > MAX_ACC)
         force, seg = self._contact_forces(d)
-        seg_force = st.seg_force.at[jnp.maximum(seg, 0)].max(jnp.where(seg >= 0, force, 0.0))
-        st = st.replace(substep=st.substep + 1, bad_acc=st.bad_acc | bad, seg_force=seg_force)
-        return st, d
+        now = (
+            jnp.zeros_like(st.seg_force)
+            .at[jnp.maximum(seg, 0)]
+            .max(jnp.where(seg >= 0, force, 0.0))
+        )
+        return st.replace(substep=st.substep + 1, bad_acc=st.bad_acc | bad), d, now
 
     def step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:
         """One control step: action in [-1, 1]² -> velocity commands, `substeps` mjx.steps."""
@@ -395,11 +400,11 @@ class MjxSim:
         case = bank.case(state.case)
 
         def body(carry, i):
-            return self.substep(case, *carry, i), None
+            st, d, now = self.substep(case, *carry, i)
+            return (st, d), now
 
         d = state.data.replace(ctrl=ctrl)
-        st = state.replace(  # data rides in the carry
-            data=None, bad_acc=jnp.bool_(False), seg_force=jnp.zeros_like(state.seg_force)
-        )
-        (st, d), _ = jax.lax.scan(body, (st, d), jnp.arange(cfg.substeps, dtype=jnp.int32))
-        return st.replace(data=d)  # the catheter pose is that of the last substep (time(st))
+        st = state.replace(data=None, bad_acc=jnp.bool_(False))  # data rides in the carry
+        (st, d), forces = jax.lax.scan(body, (st, d), jnp.arange(cfg.substeps, dtype=jnp.int32))
+        load = control_step_load(jnp, forces, cfg.force_cap_n * MODEL_FORCE_PER_N)
+        return st.replace(data=d, seg_force=load)  # catheter pose: the last substep's (time(st))

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire, make_case
+from coronarybench.sim.contact_load import MODEL_FORCE_PER_N, control_step_load
+from coronarybench.sim.scene import wire_geom_segments
 from coronarybench.vessels import shapes
 
 PARITY_STEPS = 50
@@ -165,6 +167,16 @@ def parity() -> dict:
     peak_cpu, peak_mjx = [], []
     f6 = np.zeros(6)
     t_mjx = t_cpu = 0.0
+    geom_seg = wire_geom_segments(scene, cpu.model)
+
+    def segment_forces(acc: list) -> None:  # NavSim._sample_forces, in model units
+        now = np.zeros(scene.chain.n_segments)
+        for i in range(cpu.data.ncon):
+            c = cpu.data.contact[i]
+            mujoco.mj_contactForce(cpu.model, cpu.data, i, f6)
+            seg = max(geom_seg[c.geom1], geom_seg[c.geom2])
+            now[seg] = max(now[seg], float(np.linalg.norm(f6[:3])))
+        acc.append(now)
 
     def contact_max() -> float:
         forces = [0.0]
@@ -175,8 +187,8 @@ def parity() -> dict:
 
     for a in _random_actions(PARITY_STEPS):
         t3 = time.perf_counter()
-        peak = [0.0]
-        cpu.step(a, lambda peak=peak: peak.append(contact_max()))
+        acc = []
+        cpu.step(a, lambda acc=acc: segment_forces(acc))
         t4 = time.perf_counter()
         state = jax.block_until_ready(step(bank, state, jnp.asarray(a)))
         t_mjx += time.perf_counter() - t4
@@ -187,8 +199,9 @@ def parity() -> dict:
         finite.append(bool(cpu.is_finite()) and bool(finite_of(state)))
         force_cpu.append(contact_max())
         force_mjx.append(float(force_of(state)))
-        peak_cpu.append(max(peak))
-        peak_mjx.append(float(state.seg_force.max()))
+        load = control_step_load(np, np.asarray(acc), scene.config.force_cap_n * MODEL_FORCE_PER_N)
+        peak_cpu.append(load.tolist())
+        peak_mjx.append(np.asarray(state.seg_force).tolist())
     return {
         "divergence_mm": div,
         "pen_cpu": pen_cpu,
@@ -222,28 +235,31 @@ def test_parity_with_cpu_mujoco_float64():
     sample (another wall normal on a curved wall), so the two runs then differ like any
     chaotic contact-rich simulation, without bias (penetrations within a few 0.01 mm).
     Tolerances: EXACT_TOL_MM = 1e-3 mm for the first EXACT_STEPS = 25 steps (free motion, then
-    wall contacts from step 20; measured <= 3e-10 mm, while a wrong frame, sign or placement
-    gives > 0.1 mm within a step), with the contact forces equal to 1e-4; PARITY_TOL_MM =
+    wall contacts from step 20; measured <= 3e-10 mm, 5e-8 mm with a 0.2 N drive, while a
+    wrong frame, sign or placement gives > 0.1 mm within a step), with the contact forces and
+    loads equal to 1e-4; PARITY_TOL_MM =
     1 mm over all 50 steps: below the smallest lumen radius of the case (1.2 mm), so both
-    wires stay in the same vessel at the same depth (measured 0.45 mm).
+    wires stay in the same vessel at the same depth (measured 0.45 mm; 0.83 mm with a 0.2 N
+    drive, SimConfig.insertion_kv = 8e3).
     """
     out = _isolated("parity", x64=True)
     div = np.asarray(out["divergence_mm"])
     print(
         f"parity: compile reset {out['reset_compile_s']:.0f} s, step {out['step_compile_s']:.0f}"
         f" s; {out['step_s'] * 1e3:.0f} ms per control step; divergence first {EXACT_STEPS} "
-        f"steps {div[: EXACT_STEPS + 1].max():.2e} mm, all {div.max():.3f} mm"
+        f"steps {div[: EXACT_STEPS + 1].max():.2e} mm, all {div.max():.3f} mm; load steps "
+        f"{np.flatnonzero(np.asarray(out['peak_cpu']).max(axis=1) > 0).tolist()}"
     )
     assert all(out["finite"])
     assert out["insertion_mm"] > 30.0  # the wire moved in, through contacts
     assert div[: EXACT_STEPS + 1].max() < EXACT_TOL_MM
-    # Contact forces (model units) of the last substep agree while the states do.
+    # Contact forces (model units) of the last substep agree while the states do, and so do
+    # the per-segment control-step loads (capped means of every substep, SimState.seg_force).
     f_cpu, f_mjx = np.asarray(out["force_cpu"]), np.asarray(out["force_mjx"])
-    assert f_cpu[:EXACT_STEPS].max() > 0.0
     np.testing.assert_allclose(f_mjx[:EXACT_STEPS], f_cpu[:EXACT_STEPS], rtol=1e-4, atol=1e-3)
-    # ... and so do the largest forces over each control step's substeps (SimState.seg_force).
     p_cpu, p_mjx = np.asarray(out["peak_cpu"]), np.asarray(out["peak_mjx"])
-    assert p_cpu[:EXACT_STEPS].max() > 0.0 and np.all(p_cpu >= f_cpu)
+    assert p_cpu.shape == p_mjx.shape == (len(div) - 1, p_cpu.shape[1])
+    assert p_cpu[:EXACT_STEPS].max() > 0.0  # the exact phase has wall contacts
     np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=1e-4, atol=1e-3)
     assert div.max() < PARITY_TOL_MM
     assert max(out["pen_mjx"]) < 0.2  # MJX keeps the wire inside as CPU does

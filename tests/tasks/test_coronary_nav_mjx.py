@@ -74,16 +74,28 @@ def against_cpu() -> dict:
         return step_with(bank, state, action)
 
     out = {"obs": [], "reward": [], "terms": [], "rem": []}
+    cfg = mjx_env.config
+    lo, hi = 3 * cfg.n_wire, 3 * (cfg.n_wire + cfg.n_centerline)  # the centerline block
+
+    def obs_gap(a: np.ndarray, b: np.ndarray) -> float:
+        """Max difference, the nearest centerline points compared as sets: equidistant points
+        (a symmetric shape) may come in either order in float32 and float64."""
+        a, b = np.asarray(a), np.asarray(b)
+        rest = np.abs(np.delete(a - b, np.s_[lo:hi])).max()
+        pa, pb = a[lo:hi].reshape(-1, 3), b[lo:hi].reshape(-1, 3)
+        near = np.linalg.norm(pa[:, None] - pb[None], axis=-1).min(axis=1).max()
+        return float(max(rest, near))
+
     actions = [[1.0, 0.0], [1.0, 0.5], [0.6, -1.0], [-0.5, 0.2]]
     for case, target in ((0, 3), (1, 7)):
         obs_c, info_c = cpu_env.reset(seed=0, options={"case": case, "target": target})
         state = reset(jax.random.PRNGKey(0), jnp.int32(case), jnp.int32(target))
-        out["obs"].append(float(np.abs(np.asarray(state.obs) - obs_c).max()))
+        out["obs"].append(obs_gap(state.obs, obs_c))
         out["rem"].append(abs(float(state.info["remaining_path_mm"]) - info_c["remaining_path_mm"]))
         for a in actions:
             obs_c, r_c, _, _, info_c = cpu_env.step(np.asarray(a))
             state = step(state, jnp.asarray(a, jnp.float32))
-            out["obs"].append(float(np.abs(np.asarray(state.obs) - obs_c).max()))
+            out["obs"].append(obs_gap(state.obs, obs_c))
             out["reward"].append(abs(float(state.reward) - r_c))
             m = info_c["metrics"]
             out["terms"].append(
