@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from coronarybench.cli.bench import random_actions
 from coronarybench.sim import (
     CpuSim,
     MotionSpec,
@@ -29,6 +30,7 @@ from coronarybench.sim import (
     load_guidewire,
     make_case,
 )
+from coronarybench.sim.contact_load import MODEL_FORCE_PER_N
 from coronarybench.vessels import shapes
 
 
@@ -47,21 +49,17 @@ def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: i
     steps if > 0) instead of stopping, so one run counts every NaN."""
     import mujoco
 
-    rng = np.random.default_rng(seed)
-    a = np.zeros(2)
+    actions = random_actions(np.random.default_rng(seed), steps)
     pens, fail, n_nan = [], None, 0
     f6, peak = np.zeros(6), [0.0]
 
     def sample_force() -> None:  # every contact of the local mode is wire-wall
         for i in range(sim.data.ncon):
             mujoco.mj_contactForce(sim.model, sim.data, i, f6)
-            peak[0] = max(peak[0], float(np.linalg.norm(f6[:3])) * 1e-6)  # g·mm/s² -> N
+            peak[0] = max(peak[0], float(np.linalg.norm(f6[:3])) / MODEL_FORCE_PER_N)
 
     t0 = time.perf_counter()
-    for k in range(steps):
-        if k % 4 == 0:
-            a = rng.uniform(-1.0, 1.0, 2)
-            a[0] = 0.3 + 0.7 * abs(a[0]) if rng.uniform() < 0.75 else -abs(a[0])
+    for k, a in enumerate(actions):
         if episode > 0 and k > 0 and k % episode == 0:
             sim.reset()
         sim.step(a, sample_force)

@@ -14,14 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from coronarybench.sim import CpuSim, MotionSpec, build_scene, load_guidewire
-from coronarybench.sim.contact_load import control_step_load
+from coronarybench.sim.contact_load import MODEL_FORCE_PER_N, control_step_load
 from coronarybench.sim.scene import wire_geom_segments
 from coronarybench.tasks import nav_math
 from coronarybench.tasks.config import NavConfig
 from coronarybench.vessels.arrays import geodesic_to_node, tree_arrays
 from coronarybench.vessels.tree import VesselTree
 
-UN_TO_N = 1e-6  # model force unit g·mm/s² = 1e-6 N
+UN_TO_N = 1.0 / MODEL_FORCE_PER_N  # model force unit g·mm/s² in N
 
 
 def resample_from_tip(points: np.ndarray, n: int, spacing: float) -> np.ndarray:
@@ -63,9 +63,7 @@ class NavSim:
         lengths = np.asarray(scene.chain.length)
         from_tip = np.cumsum(lengths[::-1])[::-1] - lengths  # distance tip -> segment's distal end
         self._geom_seg = wire_geom_segments(scene, m)
-        self._wire_geom = self._geom_seg >= 0
         self._tip_seg = from_tip < config.tip_length_mm
-        self._tip_geom = self._wire_geom & self._tip_seg[np.maximum(self._geom_seg, 0)]
         self._force = np.zeros(6)
         self._substep_forces: list[np.ndarray] = []
         self._step_forces = (0.0, 0.0)
@@ -119,22 +117,6 @@ class NavSim:
         (contact_load.control_step_load, which says why), then the largest segment. The MJX
         backend's SimState.seg_force is the same quantity."""
         return self._step_forces
-
-    def instant_contact_forces(self) -> tuple[float, float]:
-        """(max wall contact force on the wire, max on the distal tip) in N, at this instant."""
-        d, m = self.sim.data, self.sim.model
-        wall = tip = 0.0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if not (self._wire_geom[g1] or self._wire_geom[g2]):
-                continue
-            self._mj.mj_contactForce(m, d, i, self._force)
-            f = float(np.linalg.norm(self._force[:3])) * UN_TO_N
-            wall = max(wall, f)
-            if self._tip_geom[g1] or self._tip_geom[g2]:
-                tip = max(tip, f)
-        return wall, tip
 
     def observation(self, tgt: Target, last_action: np.ndarray) -> dict[str, np.ndarray]:
         """Structured observation parts (tip-relative mm) and the privileged state."""

@@ -71,7 +71,9 @@ def trees_of(spec: str) -> list:
     return out
 
 
-def _random_actions(rng: np.random.Generator, steps: int) -> np.ndarray:
+def random_actions(rng: np.random.Generator, steps: int) -> np.ndarray:
+    """(steps, 2) the benchmarks' random policy: a new action every 4 control steps, insertion
+    forward with probability 0.75 at 0.3..1 of full speed, else backwards; rotation uniform."""
     out = np.zeros((steps, 2))
     a = np.zeros(2)
     for k in range(steps):
@@ -102,7 +104,7 @@ def bench_cpu(spec: str, steps: int, config, seed: int = 0) -> dict[str, Any]:
 
     tree = trees_of(spec)[0]
     sim = CpuSim(build_scene(tree, load_guidewire("workhorse"), MotionSpec(), config))
-    actions = _random_actions(np.random.default_rng(seed), steps)
+    actions = random_actions(np.random.default_rng(seed), steps)
     t0 = time.perf_counter()
     unstable = 0
     for a in actions:
@@ -148,7 +150,7 @@ def bench_mjx(
     rolls = jnp.zeros(batch, sim.dtype)
     reset = jax.jit(jax.vmap(sim.reset, in_axes=(None, 0, 0)))
     step = jax.jit(jax.vmap(sim.step, in_axes=(None, 0, 0)), donate_argnums=(1,))
-    actions = _random_actions(np.random.default_rng(seed), steps)
+    actions = random_actions(np.random.default_rng(seed), steps)
     t0 = time.perf_counter()
     state = jax.block_until_ready(reset(bank, case_ids, rolls))
     reset_s = time.perf_counter() - t0

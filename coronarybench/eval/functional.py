@@ -217,21 +217,12 @@ def has_functional_policy(agent: Any) -> bool:
 def functional_policy(agent: Any, env: Any) -> tuple[FunctionalPolicy, Callable[[], Any]]:
     """(policy, init_carry) of `agent` for `env`, or InputError if it has no functional form.
 
-    An agent's own ``functional_policy(env)`` (CEM-MPC) may return ``(policy, init_carry)``
-    or a callable policy with an ``init_carry`` attribute (else the agent's ``init_carry``).
+    An agent's own ``functional_policy(env)`` (CEM-MPC) comes first.
     """
     name = getattr(agent, "name", type(agent).__name__)
     own = getattr(agent, "functional_policy", None)
     if own is not None:
-        made = own(env)
-        if isinstance(made, tuple) and len(made) == 2:
-            return made
-        init = getattr(made, "init_carry", None) or getattr(agent, "init_carry", None)
-        if callable(made) and init is not None:
-            return made, init
-        raise InputError(
-            name, "functional_policy(env) gave neither (policy, init_carry) nor a policy"
-        )
+        return own(env)
     if hasattr(agent, "learner") and hasattr(agent, "params"):
         return learned_policy(agent)
     if name == "random":

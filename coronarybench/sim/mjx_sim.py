@@ -14,8 +14,9 @@ parity); under vmap those counters differ per env, so `lax.cond` becomes a selec
 branches run every substep. ``schedule="control"`` counts them within each control step (the
 scan index, the same for every env), so the skipped work is really skipped.
 
-The cases as arrays are mjx_bank's, the wire's kinematics mjx_chain's and the XLA settings
-mjx_xla's; their public names are re-exported here.
+The cases as arrays are mjx_bank's, the wire's kinematics mjx_chain's, the contact forces
+mjx_contacts' and the XLA settings mjx_xla's; the bank's and the XLA names are re-exported
+here.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from coronarybench.sim.mjx_bank import (
     signed_distance,
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
+from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
 from coronarybench.sim.mjx_xla import CPU_XLA_FLAG, MATMUL_PRECISION, cpu_xla_flags
 from coronarybench.sim.scene import Scene, wire_geom_segments
 from coronarybench.sim.walls import place_local_pieces, quat_z_to
@@ -221,15 +223,7 @@ class MjxSim:
 
     def contact_forces(self, state: SimState) -> tuple[jax.Array, jax.Array]:
         """Per contact |force| (normal + friction, model units) and its wire segment, now."""
-        return self._contact_forces(state.data)
-
-    def _contact_forces(self, d) -> tuple[jax.Array, jax.Array]:
-        from mujoco.mjx._src import support
-
-        force, idx = support.contact_force_dim(self.mx, d, 3)
-        geom = d._impl.contact.geom[idx]
-        seg = jnp.asarray(self.geom_segment)[geom]
-        return jnp.linalg.norm(force[:, :3], axis=-1), jnp.max(seg, axis=-1)
+        return contact_forces(self.mx, state.data, self.geom_segment)
 
     # ------------------------------------------------------------- walls
     def place_walls(self, case: CaseBank, frames, t: jax.Array, cand: jax.Array, refresh):
@@ -380,12 +374,7 @@ class MjxSim:
             )
         d = self._mjx.step(m, d)
         bad = ~jnp.all(jnp.isfinite(d.qacc)) | (jnp.max(jnp.abs(d.qacc)) > MAX_ACC)
-        force, seg = self._contact_forces(d)
-        now = (
-            jnp.zeros_like(st.seg_force)
-            .at[jnp.maximum(seg, 0)]
-            .max(jnp.where(seg >= 0, force, 0.0))
-        )
+        now = segment_forces(self.mx, d, self.geom_segment, self.n_segments)
         return st.replace(substep=st.substep + 1, bad_acc=st.bad_acc | bad), d, now
 
     def step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:

@@ -15,6 +15,7 @@ import sys
 import numpy as np
 import pytest
 
+from coronarybench.cli.bench import random_actions
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire, make_case
 from coronarybench.sim.contact_load import MODEL_FORCE_PER_N, control_step_load
 from coronarybench.sim.scene import wire_geom_segments
@@ -41,18 +42,6 @@ def _isolated(func: str, x64: bool = False, timeout: int = 1200) -> dict:
     )
     assert proc.returncode == 0, proc.stderr[-4000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
-def _random_actions(steps: int, seed: int = 0) -> np.ndarray:
-    """benchmarks/sim_cpu.py's random policy: a new action every 4 steps, mostly forward."""
-    rng = np.random.default_rng(seed)
-    out, a = np.zeros((steps, 2)), np.zeros(2)
-    for k in range(steps):
-        if k % 4 == 0:
-            a = rng.uniform(-1.0, 1.0, 2)
-            a[0] = 0.3 + 0.7 * abs(a[0]) if rng.uniform() < 0.75 else -abs(a[0])
-        out[k] = a
-    return out
 
 
 # ----------------------------------------------------------------------------- in-process
@@ -185,7 +174,7 @@ def parity() -> dict:
             forces.append(float(np.linalg.norm(f6[:3])))
         return max(forces)
 
-    for a in _random_actions(PARITY_STEPS):
+    for a in random_actions(np.random.default_rng(0), PARITY_STEPS):
         t3 = time.perf_counter()
         acc = []
         cpu.step(a, lambda acc=acc: segment_forces(acc))

@@ -90,13 +90,11 @@ def test_wire_geoms_cover_every_wire_capsule():
     env = CoronaryNavEnv(dataset="shape:curved", max_steps=12, **STATIC)
     env.reset(seed=0, options={"case": 0, "target": 0})
     nav = env._nav
-    scene, cfg = nav.sim.scene, env.config
-    assert scene.pool is not None and nav._wire_geom.sum() == scene.pool.n_pieces
-    lengths = np.asarray(scene.chain.length)
-    from_tip = np.cumsum(lengths[::-1])[::-1] - lengths
-    tip_pieces = (from_tip[scene.pool.segment] < cfg.tip_length_mm).sum()
-    assert 0 < nav._tip_geom.sum() == tip_pieces < nav._wire_geom.sum()
-    assert not np.any(nav._tip_geom & ~nav._wire_geom)
+    scene = nav.sim.scene
+    seg = nav._geom_seg
+    assert scene.pool is not None and (seg >= 0).sum() == scene.pool.n_pieces
+    assert sorted(seg[seg >= 0]) == sorted(scene.pool.segment)
+    assert 0 < nav._tip_seg.sum() < scene.chain.n_segments  # the distal 5 mm, not the wire
     forces = []
     for _ in range(8):  # pushed into the 90° bend, the wire leans on the outer wall
         _, _, _, _, info = env.step(np.array([1.0, 0.0]))
