@@ -91,7 +91,9 @@ def main(argv: list[str] | None = None) -> None:
         return jax.lax.scan(chunk, carry, None, length=args.chunk)
 
     key = jax.random.PRNGKey(args.seed)
-    state = jax.jit(train.reset)(key)
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(jax.jit(train.reset)(key))
+    print(f"reset compile + run {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     carry = (state, jnp.zeros((args.batch, 2), jnp.float32), key, jnp.int32(0))
     t0 = time.perf_counter()
     carry, _ = jax.block_until_ready(run(carry))  # compile + first chunk
@@ -131,15 +133,16 @@ def main(argv: list[str] | None = None) -> None:
     print(
         "| control steps | episodes | successes | sim errors | NaN / huge | outside > "
         f"{env.config.max_penetration_mm:g} mm | force > {env.config.max_wall_force_n:g} N | "
-        "steps > 0.2 mm out | max pen (mm) | error rate |"
+        "steps > 0.2 mm out | max pen (mm) | errors per step | errors per episode |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     print(
         f"| {steps:,} | {totals['episodes']:,} | {totals['success']:,} | "
         f"{totals['sim_error']:,} | {totals['error/nonfinite']:,} | "
         f"{totals['error/outside']:,} | {totals['error/force']:,} | "
         f"{totals['outside_0.2mm']:,} | {max_pen:.3f} | "
-        f"{100.0 * totals['sim_error'] / steps:.4f} % |"
+        f"{100.0 * totals['sim_error'] / steps:.4f} % | "
+        f"{100.0 * totals['sim_error'] / max(totals['episodes'], 1):.2f} % |"
     )
     if args.json:
         with open(args.json, "w") as f:

@@ -132,6 +132,12 @@ def _slug(text: str) -> str:
     help="TrainConfig or learner config override key=value (warmup_steps=1000, hidden=64,64).",
 )
 @click.option(
+    "--agent-set",
+    "agent_settings",
+    multiple=True,
+    help="Agent config override key=value (cem-mpc: horizon=4, samples=32; expert: patience=8).",
+)
+@click.option(
     "--resume",
     is_flag=True,
     help="Continue an interrupted run: training from LOG_DIR/checkpoint.msgpack, evaluation "
@@ -164,6 +170,7 @@ def run(
     num_envs: int,
     log_dir: str | None,
     train_settings: tuple[str, ...],
+    agent_settings: tuple[str, ...],
     resume: bool,
     quiet: bool,
 ) -> None:
@@ -195,7 +202,8 @@ def run(
     check_learned(agent_name, checkpoint, train_steps)
     workers = workers or os.cpu_count() or 1
     out = _check_out(out_dir)
-    agent = None if agent_name in LEARNED else make_agent(agent_name)
+    agent_kwargs = _agent_overrides(agent_name, agent_settings)
+    agent = None if agent_name in LEARNED else _make(make_agent, agent_name, agent_kwargs)
     if backend == "cpu" and getattr(agent, "functional_only", False):
         raise InputError(agent_name, "plans on the MJX simulator state; use --backend mjx")
     if backend == "mjx" and agent is not None:
@@ -237,7 +245,8 @@ def run(
         config["protocol"]["backend"] = backend
     console = Console(stderr=True)
     training = None
-    agent_kwargs: dict[str, Any] = {}
+    if agent_kwargs:
+        config["agent"] = dict(agent_kwargs)
     if agent_name in LEARNED:
         if train_steps is not None:
             train_env = dict(env_args, dataset=train_dataset, split=train_split)
@@ -310,6 +319,21 @@ def run(
     path = write_json_atomic(final, doc)
     journal.close(delete=True)
     _print_summary(summarise(episodes), episodes, path)
+
+
+def _agent_overrides(agent_name: str, pairs: tuple[str, ...]) -> dict[str, Any]:
+    """--agent-set pairs; learned agents take theirs through --train-set."""
+    if pairs and agent_name in LEARNED:
+        raise InputError("--agent-set", f"{agent_name} takes its settings through --train-set")
+    return _overrides(pairs)
+
+
+def _make(make_agent, name: str, kwargs: dict[str, Any]):
+    """make_agent with --agent-set overrides; an unknown field is a clear input error."""
+    try:
+        return make_agent(name, **kwargs)
+    except TypeError as err:
+        raise InputError("--agent-set", f"{name}: {err}") from None
 
 
 class _Recorder:

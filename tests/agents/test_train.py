@@ -78,6 +78,20 @@ def test_resume_after_kill_matches_uninterrupted(tmp_path):
     assert rows[1]["eval_success"] != "nan" and rows[2]["eval_success"] == "nan"
 
 
+def test_wall_budget_stops_early_and_resumes(tmp_path):
+    """max_wall_s ends the run after the first iteration past the budget, with the final log,
+    eval and checkpoint; resuming without the budget finishes it as an uninterrupted run."""
+    full = train(ENV, TD3_TINY, CFG, log_dir=tmp_path / "full")
+    short = dataclasses.replace(CFG, max_wall_s=1e-9)
+    cut = train(ENV, TD3_TINY, short, log_dir=tmp_path)
+    assert cut.env_steps == 8 and cut.updates == 0 and cut.eval  # one iteration (4 envs x 2)
+    assert read_checkpoint(tmp_path / "checkpoint.msgpack")["counters"]["env_steps"] == 8
+    assert [r["env_steps"] for r in _rows(tmp_path / "log.csv")] == ["8"]
+    resumed = train(ENV, TD3_TINY, CFG, log_dir=tmp_path, resume=True)
+    assert resumed.env_steps == 96
+    _assert_same_tree(resumed.learner_state, full.learner_state)
+
+
 def test_resume_rejects_other_config(tmp_path):
     cfg = dataclasses.replace(CFG, total_env_steps=16)
     train(ENV, TD3_TINY, cfg, log_dir=tmp_path)

@@ -14,27 +14,17 @@ import sys
 
 import pytest
 
-from coronarybench.cli import main
 
-
-def _run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return exc.value.code or 0, out.out, out.err
-
-
-def test_bench_cpu_json(capsys):
+def test_bench_cpu_json(cli):
     argv = ["bench", "sim", "--backend", "cpu", "--steps", "2", "--case", "shape:straight"]
-    code, out, err = _run([*argv, "--json"], capsys)
+    code, out, err = cli([*argv, "--json"])
     assert code == 0, err
     doc = json.loads(out)
     assert doc["backend"] == "cpu" and doc["batch"] == 1 and doc["steps"] == 2
     assert doc["control_steps_per_s"] > 0.0
     assert doc["physics_steps_per_s"] == pytest.approx(67 * doc["control_steps_per_s"])
     assert doc["versions"]["mujoco"] == "3.17.0" and "jax" in doc["versions"]
-    code, out, err = _run(argv, capsys)
+    code, out, err = cli(argv)
     assert code == 0 and "control steps/s" in out and "mujoco 3.17.0" in out
 
 
@@ -42,8 +32,8 @@ def test_bench_cpu_json(capsys):
     "extra",
     [["--batch", "0"], ["--sim", "bogus=1"], ["--sim", "substeps=x"], ["--case", "shape:nope"]],
 )
-def test_bench_bad_input_exits_2(extra, capsys):
-    code, _, err = _run(["bench", "sim", "--backend", "cpu", "--steps", "1", *extra], capsys)
+def test_bench_bad_input_exits_2(extra, cli):
+    code, _, err = cli(["bench", "sim", "--backend", "cpu", "--steps", "1", *extra])
     assert code == 2 and "error" in err
 
 

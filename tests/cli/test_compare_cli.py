@@ -8,16 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from coronarybench.cli import main
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
-
-
-def _run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return exc.value.code or 0, out.out, out.err
 
 
 def _write(path, successes, agent="a", dataset="synthetic"):
@@ -37,9 +28,9 @@ def _pair(tmp_path):
     return _write(tmp_path / "a.json", a, "sac"), _write(tmp_path / "b.json", b, "td3"), a, b
 
 
-def test_table(tmp_path, capsys):
+def test_table(tmp_path, cli):
     pa, pb, a, b = _pair(tmp_path)
-    code, out, err = _run(["compare", str(pa), str(pb)], capsys)
+    code, out, err = cli(["compare", str(pa), str(pb)])
     assert code == 0 and err == ""
     ref = stats.ttest_rel([float(a[k]) for k in a], [float(b[k]) for k in a])
     sr_line = next(line for line in out.splitlines() if "SR" in line and "all pairs" in line)
@@ -48,10 +39,10 @@ def test_table(tmp_path, capsys):
     assert "A: sac" in out and "B: td3" in out and "across trials" in out
 
 
-def test_json_and_unmatched_warning(tmp_path, capsys):
+def test_json_and_unmatched_warning(tmp_path, cli):
     pa, pb, a, b = _pair(tmp_path)
     pb = _write(tmp_path / "b.json", {k: v for k, v in b.items() if k[0] > 0}, "td3")
-    code, out, err = _run(["compare", str(pa), str(pb), "--json"], capsys)
+    code, out, err = cli(["compare", str(pa), str(pb), "--json"])
     assert code == 0
     doc = json.loads(out)
     assert doc["n_matched"] == 20 and doc["unmatched"] == [4, 0]
@@ -76,10 +67,10 @@ def _bad_cases(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["missing", "not json", "schema", "dataset", "no match"])
-def test_bad_input_exits_2(tmp_path, capsys, case):
+def test_bad_input_exits_2(tmp_path, cli, case):
     good = _write(tmp_path / "good.json", {(0, 0): True, (1, 0): False})
     path, needle = _bad_cases(tmp_path)[case]
-    code, out, err = _run(["compare", str(good), str(path)], capsys)
+    code, out, err = cli(["compare", str(good), str(path)])
     lines = err.strip().splitlines()
     assert code == 2 and out == ""
     assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0]

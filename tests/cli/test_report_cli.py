@@ -6,17 +6,8 @@ import os
 
 import pytest
 
-from coronarybench.cli import main
 from coronarybench.eval.report import leaderboard
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
-
-
-def _run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return exc.value.code or 0, out.out, out.err
 
 
 def _write(path, agent, p_every):
@@ -29,15 +20,13 @@ def _write(path, agent, p_every):
     return write_json_atomic(path, make_results(agent, "synthetic", "test", {}, eps))
 
 
-def test_stdout_and_out_file(tmp_path, capsys):
+def test_stdout_and_out_file(tmp_path, cli):
     a, b = _write(tmp_path / "a.json", "expert", 1), _write(tmp_path / "b.json", "sac", 2)
-    code, out, err = _run(["report", str(a), str(b)], capsys)
+    code, out, err = cli(["report", str(a), str(b)])
     assert code == 0 and out == leaderboard([a, b])
     assert out.index("| expert |") < out.index("| sac |")  # 100 % before 50 %
     md = tmp_path / "board.md"
-    code, out, err = _run(
-        ["report", str(a), str(b), "--out", str(md), "--reference", "paper"], capsys
-    )
+    code, out, err = cli(["report", str(a), str(b), "--out", str(md), "--reference", "paper"])
     assert code == 0 and out == "" and str(md) in err
     text = md.read_text()
     assert text == leaderboard([a, b], reference="paper") and "| SAC (paper) | n/a |" in text
@@ -52,7 +41,7 @@ def test_stdout_and_out_file(tmp_path, capsys):
         (["GOOD", "--out", "NOFOLDER"], "does not exist"),
     ],
 )
-def test_bad_input_exits_2_and_leaves_out_alone(tmp_path, capsys, argv_tail, needle):
+def test_bad_input_exits_2_and_leaves_out_alone(tmp_path, cli, argv_tail, needle):
     good = _write(tmp_path / "good.json", "expert", 1)
     bad = tmp_path / "bad.json"
     bad.write_text("[1, 2")
@@ -67,13 +56,13 @@ def test_bad_input_exits_2_and_leaves_out_alone(tmp_path, capsys, argv_tail, nee
     argv = ["report", str(good), *[names.get(x, x) for x in argv_tail]]
     if "--out" not in argv:
         argv += ["--out", str(md)]
-    code, out, err = _run(argv, capsys)
+    code, out, err = cli(argv)
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0]
     assert md.read_text() == "previous report\n"
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
 
 
-def test_no_files_is_a_usage_error(capsys):
-    code, _, err = _run(["report"], capsys)
+def test_no_files_is_a_usage_error(cli):
+    code, _, err = cli(["report"])
     assert code == 2 and "Missing argument" in err

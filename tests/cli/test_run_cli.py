@@ -14,26 +14,18 @@ import sys
 
 import pytest
 
-from coronarybench.cli import main
 from coronarybench.errors import InputError
 from coronarybench.eval.results import file_sha256, load_results
 
 SHORT_WIRE = ["--set", "sim_wire_length_mm=25", "--set", "sim_segment_max_mm=12"]
 
 
-def _run(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return exc.value.code or 0, out.out, out.err
-
-
-def test_tiny_run_writes_results(tmp_path, capsys):
+def test_tiny_run_writes_results(tmp_path, cli):
     argv = ["run", "--agent", "expert", "--dataset", "shape:straight", "--cases", "1"]
     argv += ["--targets", "2", "--trials", "1", "--max-steps", "30", "--motion", "static"]
     argv += ["--set", "random_initial_rotation=false", "--out", str(tmp_path / "res"), "--quiet"]
-    code, out, err = _run(argv, capsys)
+    argv += ["--agent-set", "patience=6"]
+    code, out, err = cli(argv)
     assert code == 0, err
     files = list((tmp_path / "res").glob("*.json"))
     assert [f.name for f in files] == ["expert_shape-straight_test_s0.json"]
@@ -43,6 +35,7 @@ def test_tiny_run_writes_results(tmp_path, capsys):
     assert doc["summary"]["success_rate"] == 1.0 and doc["summary"]["sim_errors"] == 0
     assert doc["config"]["task"]["max_steps"] == 30 and doc["config"]["task"]["w_tar"] == 5.0
     assert doc["config"]["protocol"]["cases"] == ["shape:straight"]
+    assert doc["config"]["agent"] == {"patience": 6}
     assert all(0 < e.steps < 30 for e in doc["episodes"])
     extra = doc["episode_metrics"]
     assert len(extra) == 2 and all(0.0 <= x["wall_contact_fraction"] <= 1.0 for x in extra)
@@ -68,21 +61,24 @@ def test_tiny_run_writes_results(tmp_path, capsys):
         (["--backend", "mjx", "--video", "v.mp4"], "use --backend cpu"),
         (["--agent", "cem-mpc"], "use --backend mjx"),
         (["--backend", "mjx", "--batch", "0"], "must be >= 1"),
+        (["--agent-set", "bogus=1"], "unexpected keyword argument 'bogus'"),
+        (["--agent", "cem-mpc", "--agent-set", "elites=99"], "elites"),
+        (["--agent", "td3", "--checkpoint", "x", "--agent-set", "tau=1"], "--train-set"),
     ],
 )
-def test_bad_input_exits_2(tmp_path, capsys, monkeypatch, extra, needle):
+def test_bad_input_exits_2(tmp_path, cli, monkeypatch, extra, needle):
     monkeypatch.delenv("XLA_FLAGS", raising=False)  # the mjx options set it; restore after
     argv = ["run", "--dataset", "shape:straight", "--out", str(tmp_path), *extra]
-    code, _, err = _run(argv, capsys)
+    code, _, err = cli(argv)
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0]
 
 
-def test_unwritable_out_exits_2(tmp_path, capsys):
+def test_unwritable_out_exits_2(tmp_path, cli):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    code, _, err = _run(["run", "--dataset", "shape:straight", "--out", str(blocker / "d")], capsys)
+    code, _, err = cli(["run", "--dataset", "shape:straight", "--out", str(blocker / "d")])
     assert code == 2 and "not writable" in err and len(err.strip().splitlines()) == 1
 
 
@@ -90,18 +86,18 @@ def test_unwritable_out_exits_2(tmp_path, capsys):
     os.environ.get("MUJOCO_GL") not in ("egl", "osmesa"),
     reason="headless rendering needs MUJOCO_GL=egl (libegl1) or osmesa (libosmesa6)",
 )
-def test_video_of_first_episode(tmp_path, capsys):
+def test_video_of_first_episode(tmp_path, cli):
     import cv2
 
     argv = ["run", "--dataset", "shape:straight", "--targets", "1", "--trials", "1"]
     argv += ["--max-steps", "4", "--motion", "static", "--out", str(tmp_path), "--quiet"]
-    code, _, err = _run([*argv, "--video", str(tmp_path / "ep.mp4")], capsys)
+    code, _, err = cli([*argv, "--video", str(tmp_path / "ep.mp4")])
     assert code == 0, err
     cap = cv2.VideoCapture(str(tmp_path / "ep.mp4"))
     assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == 5  # reset + 4 steps
 
 
-def test_parallel_workers_give_the_serial_records(tmp_path, capsys):
+def test_parallel_workers_give_the_serial_records(tmp_path, cli):
     """--workers 2 runs episodes in other processes; the records (seeded per episode) and
     their order equal the serial run's."""
     base = ["run", "--agent", "expert", "--dataset", "shape:curved", "--targets", "3"]
@@ -109,7 +105,7 @@ def test_parallel_workers_give_the_serial_records(tmp_path, capsys):
     docs = []
     for workers in ("1", "2"):
         out = tmp_path / f"w{workers}"
-        code, _, err = _run([*base, "--workers", workers, "--out", str(out)], capsys)
+        code, _, err = cli([*base, "--workers", workers, "--out", str(out)])
         assert code == 0, err
         docs.append(load_results(next(out.glob("*.json"))))
     keep = ("case", "target", "trial", "success", "relative_distance", "steps", "sim_error")
@@ -118,12 +114,12 @@ def test_parallel_workers_give_the_serial_records(tmp_path, capsys):
     assert docs[0]["episode_metrics"] == docs[1]["episode_metrics"]
 
 
-def test_resume_skips_journaled_episodes(tmp_path, capsys):
+def test_resume_skips_journaled_episodes(tmp_path, cli):
     """An interrupted run leaves OUT/NAME.partial.jsonl; --resume runs only the rest and the
     records equal an uninterrupted run's; the journal is gone afterwards."""
     base = ["run", "--agent", "expert", "--dataset", "shape:straight", "--targets", "3"]
     base += ["--trials", "1", "--max-steps", "10", "--quiet"]
-    code, _, err = _run([*base, "--out", str(tmp_path / "full")], capsys)
+    code, _, err = cli([*base, "--out", str(tmp_path / "full")])
     assert code == 0, err
     full = load_results(tmp_path / "full" / "expert_shape-straight_test_s0.json")
     # Fake an interruption after two episodes: a journal holding them (and a cut-off line).
@@ -141,7 +137,7 @@ def test_resume_skips_journaled_episodes(tmp_path, capsys):
         rows.append(json.dumps({"episode": asdict(ep), "extra": extra}))
     rows.append('{"episode": {"case": "shape:str')
     (out / "expert_shape-straight_test_s0.partial.jsonl").write_text("\n".join(rows))
-    code, _, err = _run([*base, "--out", str(out), "--resume"], capsys)
+    code, _, err = cli([*base, "--out", str(out), "--resume"])
     assert code == 0, err
     again = load_results(out / "expert_shape-straight_test_s0.json")
     # Compute times differ from run to run; everything else is the same.
@@ -151,7 +147,7 @@ def test_resume_skips_journaled_episodes(tmp_path, capsys):
     assert not list(out.glob("*.jsonl"))
     # A journal of another config is refused with one error line.
     (out / "expert_shape-straight_test_s0.partial.jsonl").write_text(rows[0] + "\n")
-    code, _, err = _run([*base, "--max-steps", "11", "--out", str(out), "--resume"], capsys)
+    code, _, err = cli([*base, "--max-steps", "11", "--out", str(out), "--resume"])
     assert code == 2 and "another config" in err
 
 
@@ -171,7 +167,7 @@ def _td3_file(path):
     return path
 
 
-def test_mjx_backend_gives_the_cpu_records(tmp_path, capsys):
+def test_mjx_backend_gives_the_cpu_records(tmp_path, cli):
     """--backend mjx (a subprocess: the CLI sets XLA_FLAGS itself before JAX starts) writes
     the CPU path's schema, and with the same checkpoint, seeds and no roll the same episodes
     (float32 vs float64: RD within 1e-3)."""
@@ -179,7 +175,7 @@ def test_mjx_backend_gives_the_cpu_records(tmp_path, capsys):
     base = ["run", "--agent", "td3", "--checkpoint", ckpt, "--dataset", "shape:straight"]
     base += ["--targets", "2", "--trials", "1", "--max-steps", "3", "--motion", "static"]
     base += ["--set", "random_initial_rotation=false", *SHORT_WIRE, "--quiet"]
-    code, _, err = _run([*base, "--out", str(tmp_path / "cpu")], capsys)
+    code, _, err = cli([*base, "--out", str(tmp_path / "cpu")])
     assert code == 0, err
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     argv = [sys.executable, "-m", "coronarybench.cli", *base, "--backend", "mjx", "--batch", "4"]
