@@ -62,8 +62,9 @@ def main(argv: list[str] | None = None) -> None:
             "substeps": args.substeps,
             "iterations": args.iterations,
             "ls_iterations": args.ls_iterations,
-            "tolerance": args.tolerance,
-            "solver": args.solver,
+            # MJX's solver fields (SimConfig.mjx_*); the CPU row keeps the CPU defaults.
+            "mjx_tolerance": args.tolerance,
+            "mjx_solver": args.solver,
             "cone": args.cone,
             "segment_max_mm": args.segment_max_mm,
             "wire_length_mm": args.wire_length_mm,

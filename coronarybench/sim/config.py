@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from coronarybench.errors import InputError
 
 WALL_MODES = ("local", "full")
+SOLVERS = ("Newton", "CG")
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,13 @@ class SimConfig:
     iterations: int = 100
     ls_iterations: int = 50
     tolerance: float = 1e-8
+    # MJX's solver (MjxSim; "" = solver and tolerance above). The same constraint problem,
+    # another method: in float32 on the GPU Newton diverged at the first wall contacts (wire
+    # 18 mm out, NaN from control step ~19, its iteration cap hit every substep) where CG at
+    # 1e-6 stayed within 0.07 mm of the lumen on the same episode. The float64 parity test
+    # uses "" (the same solver on both backends).
+    mjx_solver: str = "CG"
+    mjx_tolerance: float = 1e-6
     cone: str = "pyramidal"
     # Wire discretisation (guidewire.segment_lengths).
     wire_length_mm: float = 180.0
@@ -92,6 +100,16 @@ class SimConfig:
             raise InputError("sim config", f"wall_mode must be one of {WALL_MODES}")
         if self.substeps < 1:
             raise InputError("sim config", "substeps must be >= 1")
+        for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):
+            if name not in SOLVERS:
+                raise InputError("sim config", f"{field} must be one of {SOLVERS}, got {name!r}")
+
+    @property
+    def mjx_solver_settings(self) -> tuple[str, float]:
+        """(solver, tolerance) of the MJX backend."""
+        if not self.mjx_solver:
+            return self.solver, self.tolerance
+        return self.mjx_solver, self.mjx_tolerance
 
     @property
     def timestep(self) -> float:

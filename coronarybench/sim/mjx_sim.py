@@ -138,6 +138,9 @@ class MjxSim:
             "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
             "auto": mujoco.mjtJacobian.mjJAC_AUTO,
         }[jacobian]
+        solver, tolerance = self.config.mjx_solver_settings
+        self.model.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver.upper()}")
+        self.model.opt.tolerance = tolerance
         self.mx = mjx.put_model(self.model)
         self._d0 = mjx.make_data(self.mx)
         self.dtype = self._d0.qpos.dtype

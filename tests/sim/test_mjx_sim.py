@@ -130,7 +130,8 @@ def parity() -> dict:
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
 
     assert jnp.zeros(1).dtype == jnp.float64
-    scene = build_scene(None, load_guidewire("workhorse"), None, SimConfig())
+    # mjx_solver "": MJX runs CPU MuJoCo's Newton at 1e-8 (implementation parity).
+    scene = build_scene(None, load_guidewire("workhorse"), None, SimConfig(mjx_solver=""))
     case = make_case(shapes.y_bifurcation(), MotionSpec(), scene.config)
     cpu = CpuSim(scene, case=case)
     sim = MjxSim(scene)

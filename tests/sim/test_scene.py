@@ -79,3 +79,16 @@ def test_full_mode_needs_a_tree(wire):
         build_scene(None, wire, config=SimConfig(wall_mode="full"))
     with pytest.raises(InputError):
         SimConfig(wall_mode="nope")
+
+
+def test_solver_settings_per_backend():
+    """MJX solves with mjx_solver (CG by default), or with the CPU solver when it is ""."""
+    assert SimConfig().mjx_solver_settings == ("CG", 1e-6)
+    assert SimConfig(mjx_solver="").mjx_solver_settings == ("Newton", 1e-8)
+    assert SimConfig(mjx_solver="Newton", mjx_tolerance=1e-7).mjx_solver_settings == (
+        "Newton",
+        1e-7,
+    )
+    for bad in ({"solver": "PGS"}, {"mjx_solver": "newton"}):
+        with pytest.raises(InputError, match="solver must be one of"):
+            SimConfig(**bad)
