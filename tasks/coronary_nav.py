@@ -91,7 +91,9 @@ class CoronaryNavEnv(gym.Env):
         k = int(rng.integers(len(targets))) if k is None else int(k)
         if not 0 <= k < len(targets):
             raise InputError("target", f"target index {k} out of range (0..{len(targets) - 1})")
-        roll = float(rng.uniform(-np.pi, np.pi)) if self.config.random_initial_rotation else 0.0
+        roll = 0.0
+        if self.config.random_initial_rotation:  # a seeded reset: the same roll as on MJX
+            roll = nav_math.initial_roll(seed) if seed is not None else rng.uniform(-np.pi, np.pi)
         self._nav = nav = self._nav_sim(case)
         nav.reset(roll)
         self._case, self._k = case, k
@@ -215,6 +217,7 @@ class CoronaryNavEnv(gym.Env):
             "on_path": bool(tgt.on_path[seg]),
             "time_s": nav.sim.time,
             "wall_force_n": self._forces[0],  # largest wire-wall force of the last step (N)
+            "tip_force_n": self._forces[1],  # the same over the tip segments (N)
             "insertion_mm": nav.sim.insertion,
         }
         return np.clip(flatten(parts), -OBS_BOUND_MM, OBS_BOUND_MM), info

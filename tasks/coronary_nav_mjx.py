@@ -162,23 +162,33 @@ class CoronaryNavMjx:
         )
 
     # ------------------------------------------------------------------ functional API
-    def reset(self, rng: jax.Array, case_id=None, target_id=None) -> State:
-        return self.reset_with(self.bank, rng, case_id, target_id)
+    def reset(self, rng: jax.Array, case_id=None, target_id=None, roll=None) -> State:
+        return self.reset_with(self.bank, rng, case_id, target_id, roll)
+
+    def trial_roll(self, seed: int) -> float:
+        """The J-tip roll of an episode reset with integer `seed`: the CPU env's (host side)."""
+        return nav_math.initial_roll(seed) if self.config.random_initial_rotation else 0.0
 
     def step(self, state: State, action: jax.Array) -> State:
         return self.step_with(self.bank, state, action)
 
-    def reset_with(self, bank: NavBank, rng: jax.Array, case_id=None, target_id=None) -> State:
-        """A new episode: random (or given) case and target, J-tip roll as the CPU env."""
+    def reset_with(
+        self, bank: NavBank, rng: jax.Array, case_id=None, target_id=None, roll=None
+    ) -> State:
+        """A new episode: random (or given) case, target and J-tip roll (`trial_roll` gives the
+        CPU env's roll for a seed; training draws it from `rng`)."""
         cfg = self.config
         k_case, k_tgt, k_roll = jax.random.split(rng, 3)
         c_n, t_n = bank.target_node.shape
         case = jax.random.randint(k_case, (), 0, c_n) if case_id is None else case_id
         k = jax.random.randint(k_tgt, (), 0, t_n) if target_id is None else target_id
         case, k = jnp.asarray(case, jnp.int32), jnp.asarray(k, jnp.int32)
-        roll = jnp.zeros((), self.sim.dtype)
-        if cfg.random_initial_rotation:
+        if roll is not None:
+            roll = jnp.asarray(roll, self.sim.dtype)
+        elif cfg.random_initial_rotation:
             roll = jax.random.uniform(k_roll, (), self.sim.dtype, -jnp.pi, jnp.pi)
+        else:
+            roll = jnp.zeros((), self.sim.dtype)
         sim = self.sim.reset(bank.cases, case, roll)
         arrays = bank.cases.case(case)
         node = bank.target_node[case, k]

@@ -88,3 +88,17 @@ def eq3_reward(
     }
     terms["total"] = terms["tar"] + terms["path"] + terms["err"] + terms["stuck"]
     return terms
+
+
+def initial_roll(seed: int) -> float:
+    """The J-tip roll (rad, in [-π, π)) of an episode reset with integer `seed`.
+
+    Host-side numpy on both backends, so a protocol trial (case, target, trial seed) starts
+    from the same wire on CPU MuJoCo and on MJX. It is the first draw of gymnasium's
+    ``np_random(seed)`` (PCG64 seeded with `seed`).
+    """
+    import math
+
+    import numpy as np
+
+    return float(np.random.default_rng(int(seed)).uniform(-math.pi, math.pi))

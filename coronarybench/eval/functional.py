@@ -56,7 +56,8 @@ def evaluate_functional(
 
     `env` has ``reset(key, case_id, target_id)`` and ``step(state, action)`` (CoronaryNavMjx);
     episode (c, k, t) is reset with ``PRNGKey(trial_seed(protocol.seed, case_names[c], k, t))``
-    and its policy draws keys from ``fold_in(that key, 1)``, so a record does not depend on
+    (with ``roll=env.trial_roll(seed)`` where the env has it, the CPU env's J-tip roll for that
+    seed) and its policy draws keys from ``fold_in(that key, 1)``, so a record does not depend on
     the batch it ran in. `init_carry` is a callable (or a fixed pytree). The loop stops after
     `max_steps` steps (default ``env.config.max_steps``, where the env truncates anyway).
     The last batch is padded with copies of its last episode; the pads are dropped.
@@ -82,8 +83,11 @@ def evaluate_functional(
     b = min(batch, len(todo))
     t0 = time.perf_counter()
     spec = jax.ShapeDtypeStruct((b,), jnp.int32)
+    # An env with `trial_roll(seed)` (CoronaryNavMjx) starts each trial from the CPU env's roll.
+    trial_roll = getattr(env, "trial_roll", None)
+    roll_spec = jax.ShapeDtypeStruct((b,), jnp.float32) if trial_roll else None
     run = jax.jit(_batch_runner(env, policy, init_carry, int(max_steps)))
-    run = run.lower(spec, spec, spec).compile()
+    run = run.lower(spec, spec, spec, roll_spec).compile()
     stats = {"compile_s": time.perf_counter() - t0, "run_s": 0.0, "batches": 0, "env_steps": 0}
     out: list[Episode] = []
     for start in range(0, len(todo), b):
@@ -92,8 +96,9 @@ def evaluate_functional(
         seeds = np.array([trial_seed(protocol.seed, names[c], k, t) for c, k, t in rows])
         cases = np.array([c for c, _, _ in rows], np.int32)
         targets = np.array([k for _, k, _ in rows], np.int32)
+        rolls = np.array([trial_roll(s) for s in seeds], np.float32) if trial_roll else None
         t0 = time.perf_counter()
-        metrics, n_steps = jax.device_get(run(seeds.astype(np.int32), cases, targets))
+        metrics, n_steps = jax.device_get(run(seeds.astype(np.int32), cases, targets, rolls))
         wall = time.perf_counter() - t0
         stats["run_s"] += wall
         stats["batches"] += 1
@@ -111,14 +116,16 @@ def evaluate_functional(
 
 
 def _batch_runner(env: Any, policy: FunctionalPolicy, init_carry: Any, max_steps: int):
-    """run(seeds, cases, targets) -> (final metrics of every env, loop steps taken)."""
+    """run(seeds, cases, targets, rolls) -> (final metrics of every env, loop steps taken);
+    `rolls` None: the env draws its own."""
 
     def fresh_carry():
         return init_carry() if callable(init_carry) else init_carry
 
-    def reset_one(seed, case, target):
+    def reset_one(seed, case, target, roll):
         key = jax.random.PRNGKey(seed)
-        return env.reset(key, case, target), fresh_carry(), jax.random.fold_in(key, 1)
+        state = env.reset(key, case, target) if roll is None else env.reset(key, case, target, roll)
+        return state, fresh_carry(), jax.random.fold_in(key, 1)
 
     def step_one(state, carry, key):
         key, k_act = jax.random.split(key)
@@ -128,8 +135,8 @@ def _batch_runner(env: Any, policy: FunctionalPolicy, init_carry: Any, max_steps
         keep = lambda old, new: jnp.where(done, old, new)  # noqa: E731
         return jax.tree.map(keep, state, new_state), jax.tree.map(keep, carry, new_carry), key
 
-    def run(seeds, cases, targets):
-        state, carry, keys = jax.vmap(reset_one)(seeds, cases, targets)
+    def run(seeds, cases, targets, rolls=None):
+        state, carry, keys = jax.vmap(reset_one)(seeds, cases, targets, rolls)
 
         def cond(loop):
             t, s, _, _ = loop

@@ -108,6 +108,19 @@ def against_cpu() -> dict:
                 abs(float(state.info["remaining_path_mm"]) - info_c["remaining_path_mm"])
             )
     out["obs_size"] = [int(state.obs.shape[0]), int(cpu_env.observation_space.shape[0])]
+    # Random J-tip roll: a seeded CPU reset and an MJX reset with trial_roll(seed) start from
+    # the same wire (the evaluation protocol's trials match across backends).
+    mjx_r, cpu_r = CoronaryNavMjx(dataset=CASES, **SHORT), CoronaryNavEnv(dataset=CASES, **SHORT)
+    reset_r = jax.jit(mjx_r.reset)
+    out["roll_obs"], out["rolls"] = [], []
+    for seed in (3, 11):
+        obs_c, _ = cpu_r.reset(seed=seed, options={"case": 1, "target": 2})
+        roll = mjx_r.trial_roll(seed)
+        st = reset_r(jax.random.PRNGKey(seed), jnp.int32(1), jnp.int32(2), jnp.float32(roll))
+        out["roll_obs"].append(obs_gap(st.obs, obs_c))
+        out["rolls"].append(roll)
+    st0 = reset_r(jax.random.PRNGKey(3), jnp.int32(1), jnp.int32(2), jnp.float32(0.0))
+    out["roll_moves_tip"] = obs_gap(st0.obs, obs_c) - max(out["roll_obs"])
     # A new bank (other cases, same padded sizes) runs in the same compiled program.
     bank = mjx_env.make_bank(
         [shapes.straight_tube(length_mm=60.0), shapes.y_bifurcation(20.0, 30.0)]
@@ -166,7 +179,8 @@ def test_matches_cpu_env():
     """Observation layout, remaining path and Eq. 3 terms as CoronaryNavEnv (float32 vs 64).
 
     4 steps in free motion / light contact: obs within 0.01 mm (measured 1e-5), reward terms
-    within 1e-3 (measured 4e-7). A new bank of other cases reuses the compiled step.
+    within 1e-3 (measured 4e-7). A new bank of other cases reuses the compiled step. With the
+    random J-tip roll, a seeded reset starts both backends from the same wire.
     """
     out = _isolated("against_cpu")
     assert out["obs_size"][0] == out["obs_size"][1]
@@ -174,6 +188,8 @@ def test_matches_cpu_env():
     assert max(out["rem"]) < 1e-2, out["rem"]
     assert max(out["terms"]) < 1e-3 and max(out["reward"]) < 1e-3, out
     assert out["traces"] == 1 and out["banks_differ"] and out["other_finite"]
+    assert max(out["roll_obs"]) < 1e-2 and len(set(out["rolls"])) == 2, out["roll_obs"]
+    assert out["roll_moves_tip"] > 0.05  # the comparison sees the roll
 
 
 def test_jit_vmap_shapes_and_finiteness():
