@@ -1,11 +1,28 @@
 """Scripted expert: follow the planned centerline path with privileged state from the env.
 
 Reads ``info`` of CoronaryNavEnv (tip, tip direction, wire points, planned path, remaining
-path, on-path flag). It advances while the tip is on the planned path, rolls the wire so the
-bent J-tip points at a look-ahead point of the path (which steers it into the right branch at
-bifurcations), slows down near the target (one control step at full speed moves 3.3 mm, more
-than the 2 mm success radius) and retracts, rolls a quarter turn and retries when the tip
-leaves the path or stops making progress. It eases off when a wall contact force is high.
+path, on-path flag, insertion, wall and tip loads). It advances while the tip is on the planned
+path, rolls the wire so the bent J-tip points at a look-ahead point of the path (which steers
+it into the right branch at bifurcations), slows down where the path turns sharply and near the
+target (one control step at full speed moves 3.3 mm, more than the 2 mm success radius). On a
+failed try (the tip down a wrong branch, no progress for `patience` steps, slack building up) it
+pulls back `pull_mm` along the path, rolls in place (a few steps at most), and re-approaches
+slowly with the next roll offset. It eases off when a wall or tip contact load is high.
+
+Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthetic test/0-1):
+- false "off path": a tip near the wall of a wide vessel projects onto a side branch's first
+  node at a junction (on_path false, 2 mm off the path) although it follows the main vessel;
+  the retries this caused trapped every test/1 target at s = 17 mm. Only a remaining path that
+  grows by `off_grow_mm` counts as off the path now;
+- wrong branch at a sharp take-off: slow down until the J-tip points into it, hold to roll
+  for `align_steps` at most; retries pull back ~10 mm so that the roll has room to act;
+- prolapse: with the tip held in a narrow branch, insertion went into a growing loop of slack in
+  the wide proximal vessel until the shaft's wall load passed the 2 N error limit; slack over
+  `slack_mm` counts as a failed try;
+- NOT handled: the insertion drive is a velocity servo (stall load ~0.5 N x speed command), so
+  the wire stalls in tight bends (test/1 s ~ 50-55 mm); pushing at full speed there when it
+  stalled made the tip pierce a 0.6 mm lumen (test/0 target 0), so it is not done;
+- roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction.
 """
 
 from __future__ import annotations
@@ -55,34 +72,59 @@ class ExpertAgent:
         self,
         lookahead_mm: float = 6.0,
         off_path_mm: float = 1.0,
-        retract_steps: int = 2,
+        off_grow_mm: float = 2.5,
         patience: int = 6,
         roll_gain: float = 0.7,
         roll_sign: float = 1.0,
-        align_speed: float = 0.4,
-        align_angle: float = np.pi / 3,
+        align_speed: float = 0.35,
+        align_angle: float = 0.5,
+        sharp_turn: float = 0.5,
         tangent_weight: float = 1.0,
         ease_force_n: float = 0.6,
         back_force_n: float = 1.2,
+        tip_force_n: float = 0.4,
+        slack_mm: float = 4.0,
+        retry_roll: float = 0.6,
+        min_speed: float = 0.35,
+        pull_mm: float = 10.0,
+        max_back_steps: int = 5,
+        align_steps: int = 4,
     ) -> None:
         self.lookahead_mm = lookahead_mm
         self.off_path_mm = off_path_mm
-        self.retract_steps = retract_steps
+        self.off_grow_mm = off_grow_mm
         self.patience = patience
         self.roll_gain = roll_gain
         self.roll_sign = roll_sign
         self.align_speed = align_speed
         self.align_angle = align_angle
+        self.sharp_turn = sharp_turn
         self.tangent_weight = tangent_weight
         self.ease_force_n = ease_force_n
         self.back_force_n = back_force_n
+        self.tip_force_n = tip_force_n
+        self.slack_mm = slack_mm
+        self.retry_roll = retry_roll
+        self.min_speed = min_speed
+        self.pull_mm = pull_mm
+        self.max_back_steps = max_back_steps
+        self.align_steps = align_steps
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
-        self._retract = 0
-        self._retry_roll = 0.0
+        self._phase = "adv"  # adv | back (retract) | align (roll in place) | slow (re-approach)
+        self._phase_steps = 0
+        self._back_to = 0.0  # retract until the tip's arclength is below this
+        self._retries = 0
+        self._retry_s = 0.0  # tip arclength at the last failed try
+        self._bias = 0.0  # roll offset (rad) added to the servo's target after failed tries
         self._best = np.inf
         self._since_best = 0
+        self._rem_min = np.inf
+        self._slack_ref = np.inf
+        self._roll_dir = 0.0
+        self._creep = 0  # consecutive steps held in place to roll
+        self.mode = ""  # what the controller is doing (for traces)
 
     def _roll_error(
         self, info: dict[str, Any], goal: np.ndarray, tangent: np.ndarray
@@ -94,8 +136,8 @@ class ExpertAgent:
         shaft /= max(np.linalg.norm(shaft), 1e-9)
         bend = np.asarray(info["tip_direction"]) - shaft * (info["tip_direction"] @ shaft)
         want = goal - tip
-        # Optionally blend in the path's own direction there: in a wide lumen with the tip off
-        # the axis, goal - tip alone points across the vessel rather than into the branch.
+        # Blend in the path's own direction there: in a wide lumen with the tip off the axis,
+        # goal - tip alone points across the vessel rather than into the branch.
         want = want + self.tangent_weight * np.linalg.norm(want) * tangent
         dist = max(np.linalg.norm(want), 1e-9)
         want_perp = want - shaft * (want @ shaft)
@@ -103,6 +145,24 @@ class ExpertAgent:
             return 0.0, float(np.linalg.norm(want_perp) / dist)
         angle = np.arctan2(np.cross(bend, want_perp) @ shaft, bend @ want_perp)
         return float(angle), float(np.linalg.norm(want_perp) / dist)
+
+    def _roll(self, angle: float) -> float:
+        """Roll command toward `angle` (+ the retry offset), holding its direction near +-pi."""
+        err = float(np.angle(np.exp(1j * (angle + self._bias))))
+        if abs(err) > 2.5 and self._roll_dir != 0.0:
+            err = self._roll_dir * abs(err)  # either way is as far: keep turning the same way
+        self._roll_dir = float(np.sign(err))
+        return float(np.clip(self.roll_sign * self.roll_gain * err / ROLL_PER_STEP, -1, 1))
+
+    def _fail(self, s: float) -> None:
+        """A failed try: pull back `pull_mm` along the path, then roll in place, then re-approach
+        slowly with the next roll offset (0, +a, -a, +2a, -2a, then round again)."""
+        self._phase, self._phase_steps = "back", 0
+        self._back_to = s - self.pull_mm
+        self._retry_s = max(s, self._retry_s) if self._retries else s
+        self._retries += 1
+        k = ((self._retries + 1) // 2 - 1) % 2 + 1
+        self._bias = self.retry_roll * k * (1 if self._retries % 2 else -1)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         path = np.asarray(info["planned_path"])
@@ -116,35 +176,78 @@ class ExpertAgent:
         )
         tangent /= max(np.linalg.norm(tangent), 1e-9)
         angle, turn = self._roll_error(info, goal, tangent)
-        roll = 0.0
-        if turn > 0.12:
-            roll = float(np.clip(self.roll_sign * self.roll_gain * angle / ROLL_PER_STEP, -1, 1))
+        steer = turn > 0.12
+        roll = self._roll(angle) if steer else 0.0
+        err = abs(np.angle(np.exp(1j * (angle + self._bias))))
+        self._phase_steps += 1
         # Progress watchdog: no new best remaining path for `patience` steps -> retry.
         if rem < self._best - 0.3:
             self._best, self._since_best = rem, 0
         else:
             self._since_best += 1
-        overshoot = s >= total - 1e-6 and np.linalg.norm(tip - path[-1]) > 1.0
-        off = (not info["on_path"] and dist > self.off_path_mm) or overshoot
-        if self._retract == 0 and (off or self._since_best > self.patience):
-            self._retract = 1 if overshoot else self.retract_steps
-            self._retry_roll = 0.0 if overshoot else np.pi / 2
-            self._since_best = 0
-            self._best = np.inf
-        if self._retract > 0:
-            self._retract -= 1
-            speed = -0.3 if overshoot else -1.0
-            r = np.clip(self._retry_roll / (self.retract_steps * ROLL_PER_STEP), -1, 1)
-            return np.array([speed, r], dtype=np.float32)
-        # Advance: slower while the tip points away from where the path goes, and near the
-        # target so that the last step lands inside the success radius.
-        speed = 1.0 if abs(angle) < self.align_angle or turn <= 0.12 else self.align_speed
-        speed = min(speed, max(0.1, 0.6 * rem / STEP_MM))
+        # Off the path: the projection of a tip near the wall of a wide vessel often falls on a
+        # side branch's first node (on_path false, 2 mm off the path) while the tip is fine;
+        # only a remaining path that grows while advancing means it really went down a branch.
+        self._rem_min = min(self._rem_min, rem)
+        off = not info["on_path"] and dist > self.off_path_mm
+        off = off and rem > self._rem_min + self.off_grow_mm
+        # Slack: insertion beyond the tip's arclength (its minimum so far is the reference; the
+        # moving path changes s by a few mm, hence the margin) means the wire buckles behind a
+        # held tip; more insertion only grows the loop and the wall load.
+        slack = float(info.get("insertion_mm", s)) - s
+        self._slack_ref = min(self._slack_ref, slack)
+        buckled = slack - self._slack_ref > self.slack_mm
+        if s >= total - 1e-6 and np.linalg.norm(tip - path[-1]) > 1.0:  # past the target
+            self.mode = "overshoot"
+            return np.array([-0.3, roll], dtype=np.float32)
+        if self._phase in ("adv", "slow") and (off or buckled or self._since_best > self.patience):
+            self._fail(s)
+        if self._phase == "adv" and s > self._retry_s + 2 * self.lookahead_mm:
+            self._retries, self._bias = 0, 0.0  # past the obstacle: aim straight again
+        if self._phase == "back":
+            if self._phase_steps > 1 and (
+                s <= self._back_to or self._phase_steps > self.max_back_steps
+            ):
+                self._phase, self._phase_steps = "align", 0
+            else:
+                self.mode = f"back b{self._bias:+.1f}"
+                return np.array([-1.0, roll], dtype=np.float32)
+        if self._phase == "align":
+            if err > self.align_angle and self._phase_steps <= self.align_steps:
+                self.mode = f"align a{angle:+.1f} b{self._bias:+.1f}"
+                return np.array([0.0, roll], dtype=np.float32)
+            self._phase, self._phase_steps = "slow", 0
+            self._best, self._since_best, self._rem_min = np.inf, 0, np.inf
+        if self._phase == "slow" and s > self._retry_s + 3.0:
+            self._phase = "adv"
+        # Advance: where the path ahead turns sharply (a branch take-off, a tight bend), slow
+        # down until the J-tip points into it: at full speed (3.3 mm a step) it is past the
+        # junction before the roll has turned it. Slow down near the target too.
+        sharp = steer and turn > self.sharp_turn
+        speed = 0.5 if sharp else 1.0
+        if steer and err > self.align_angle:
+            speed = self.align_speed if sharp else 0.5
+        # Far out of line before a sharp turn: roll in place, but for `align_steps` at most
+        # (pressed into the wall off the path, rolling alone may never turn the tip).
+        hold = sharp and err > np.pi / 2
+        self._creep = self._creep + 1 if hold else 0
+        if hold and self._creep <= self.align_steps:
+            speed = 0.0
+        if self._phase == "slow":
+            speed = min(speed, self.align_speed)
+        speed = min(speed, max(self.min_speed, 0.6 * rem / STEP_MM))
         # A hard wall contact (the wire pressed into a bend or the tip into a wall): ease off,
-        # or back off a little, as an operator would, instead of pushing through.
+        # or back off a little, as an operator would, instead of pushing through. A loaded
+        # tip while rolling is how it pokes through a thin wall: hold the insertion then.
         force = float(info.get("wall_force_n", 0.0))
         if force > self.back_force_n:
             speed = -0.3
         elif force > self.ease_force_n:
             speed = min(speed, 0.2)
+        if float(info.get("tip_force_n", 0.0)) > self.tip_force_n:
+            speed, roll = min(speed, 0.0), 0.5 * roll
+        self.mode = (
+            f"{self._phase} a{angle:+.1f} t{turn:.2f} b{self._bias:+.1f} "
+            f"sl{slack - self._slack_ref:.1f}"
+        )
         return np.array([speed, roll], dtype=np.float32)

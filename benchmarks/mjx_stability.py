@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -74,7 +75,10 @@ def main(argv: list[str] | None = None) -> None:
         new = new.at[:, 0].set(ins)
         return jnp.where(k % 4 == 0, new, a), k3
 
+    traces = [0]
+
     def chunk(carry, _):
+        traces[0] += 1  # at trace time only: a second trace means a recompile
         state, a, key, k = carry
         a, key = policy(key, k, a)
         state = train.step(state, a)
@@ -95,22 +99,38 @@ def main(argv: list[str] | None = None) -> None:
     state = jax.block_until_ready(jax.jit(train.reset)(key))
     print(f"reset compile + run {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     carry = (state, jnp.zeros((args.batch, 2), jnp.float32), key, jnp.int32(0))
-    t0 = time.perf_counter()
-    carry, _ = jax.block_until_ready(run(carry))  # compile + first chunk
-    compile_s = time.perf_counter() - t0
-    print(f"compile + first chunk {compile_s:.1f} s", file=sys.stderr, flush=True)
-    n_calls = max(1, int(np.ceil(args.total / (args.batch * args.chunk))) - 1)
+    n_calls = max(2, int(np.ceil(args.total / (args.batch * args.chunk))))
     totals = {k: 0 for k in (*keys, "outside_0.2mm", "episodes")}
     max_pen = -np.inf
-    t0 = time.perf_counter()
-    for i in range(n_calls):
-        carry, stats = run(carry)
+
+    def count(stats) -> None:  # every chunk counts, the untimed warm-up ones too
+        nonlocal max_pen
         c = jax.device_get(stats)
         for k in totals:
             totals[k] += int(np.sum(c["counts"][k]))
         max_pen = max(max_pen, float(np.nanmax(c["max_pen"])))
+
+    # Two untimed chunks: the first compiles; the scan's output carry can differ from the
+    # reset's in weak types, which compiles `run` once more on the second call.
+    warm_s = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        carry, stats = jax.block_until_ready(run(carry))
+        warm_s.append(time.perf_counter() - t0)
+        count(stats)
+    compile_s = warm_s[0]
+    print(
+        f"compile + first chunk {warm_s[0]:.1f} s, second chunk {warm_s[1]:.1f} s "
+        f"({traces[0]} trace(s) of the chunk)",
+        file=sys.stderr,
+        flush=True,
+    )
+    t0 = time.perf_counter()
+    for i in range(n_calls - 2):
+        carry, stats = run(carry)
+        count(stats)
         if (i + 1) % 10 == 0 or i < 3:  # early rows too: a cut-off run still reports
-            done = (i + 1) * args.batch * args.chunk
+            done = (i + 3) * args.batch * args.chunk
             print(
                 f"  {done:,} steps, {totals['sim_error']} errors, max pen {max_pen:.3f} mm, "
                 f"{time.perf_counter() - t0:.0f} s",
@@ -118,7 +138,8 @@ def main(argv: list[str] | None = None) -> None:
                 flush=True,
             )
     wall = time.perf_counter() - t0
-    steps = n_calls * args.batch * args.chunk
+    steps = n_calls * args.batch * args.chunk  # counted (all chunks)
+    timed = (n_calls - 2) * args.batch * args.chunk
     v = versions()
     dev = jax.devices()[0]
     print(
@@ -128,7 +149,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"Command: python benchmarks/mjx_stability.py {' '.join(argv or sys.argv[1:])}")
     print(
         f"{env.n_cases} {args.split} cases, {args.batch} envs, build {build_s:.0f} s, compile "
-        f"{compile_s:.0f} s, {steps / wall:,.0f} control steps/s (task and resets included)\n"
+        f"{compile_s:.0f} s, {timed / wall if timed else math.nan:,.0f} control steps/s (task and "
+        f"resets included; {traces[0]} trace(s))\n"
     )
     print(
         "| control steps | episodes | successes | sim errors | NaN / huge | outside > "

@@ -29,6 +29,7 @@ from flax import struct
 
 from coronarybench.sim import MotionSpec, build_scene, load_guidewire, make_case
 from coronarybench.sim.mjx_sim import CaseBank, MjxSim, SimState, case_bank, centers_at
+from coronarybench.sim.mjx_xla import hoist_closed_over_constants
 from coronarybench.tasks import nav_math
 from coronarybench.tasks.cases import CaseSet, case_targets, resolve_cases
 from coronarybench.tasks.config import NavConfig, default_config
@@ -119,6 +120,7 @@ class CoronaryNavMjx:
         self.max_nodes = max_nodes
         trees = [self.cases.tree(i) for i in range(len(self.cases))]
         self.bank = self.make_bank(trees, self.cases.names)
+        hoist_closed_over_constants()  # step and reset close over the bank: not as constants
         longest = float(jnp.max(self.bank.target_dist[:, :, 0]))
         self.max_waypoints = max_waypoints or int(math.ceil(longest / cfg.waypoint_spacing_mm)) + 2
 

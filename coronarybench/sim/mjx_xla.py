@@ -37,3 +37,19 @@ def _jaxlib_version() -> tuple[int, int]:
 
     major, minor = version("jaxlib").split(".")[:2]
     return int(major), int(minor)
+
+
+def hoist_closed_over_constants() -> None:
+    """Have jit pass closed-over arrays (CoronaryNavMjx's bank of cases) as arguments.
+
+    By default JAX embeds arrays a jitted function closes over as HLO constants, which XLA
+    copies into the program and constant-folds. CoronaryNavMjx's step closes over the padded
+    bank of every case: over the 100 training cases (14.6 MB) its step lowered to 31 MB of
+    HLO text, 2.6 MB with the bank hoisted (measured, jax 0.10.2), and a training-wrapped step
+    did not compile within 15 min on 2 CPU cores. `jax_use_simplified_jaxpr_constants` (a
+    process-wide JAX option, planned as its default) hoists them; older JAX lacks it.
+    """
+    import jax
+
+    if "jax_use_simplified_jaxpr_constants" in jax.config.values:
+        jax.config.update("jax_use_simplified_jaxpr_constants", True)

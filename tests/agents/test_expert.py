@@ -58,3 +58,63 @@ def test_expert_deep_branch_with_roll():
     k = int(np.argmax(np.where(tree.points[nodes, 1] > 2.0, tree.arclength[nodes], -1)))
     metrics, _ = run_episode(env, make_agent("expert"), 0, k, seed=3)
     assert metrics["success"] == 1.0, metrics
+
+
+def _info(tip_x: float, insertion: float, bend: tuple[float, float, float]) -> dict:
+    """Privileged info of a straight wire along x whose J-tip bends toward `bend`, on a path
+    that runs along x and turns to +y at x = 13."""
+    path = np.array([[float(x), 0.0, 0.0] for x in range(0, 14)] + [[13.0, 10.0, 0.0]])
+    wire = np.array([[x, 0.0, 0.0] for x in np.linspace(tip_x - 30.0, tip_x - 1.0, 30)])
+    d = np.array([1.0, 0.0, 0.0]) + 0.5 * np.asarray(bend)
+    d /= np.linalg.norm(d)
+    tip = wire[-1] + d
+    return {
+        "planned_path": path,
+        "tip": tip,
+        "tip_direction": d,
+        "wire_points": np.vstack([wire, tip]),
+        "remaining_path_mm": float(13.0 - tip[0] + 10.0),
+        "on_path": True,
+        "wall_force_n": 0.0,
+        "insertion_mm": insertion,
+    }
+
+
+def test_expert_rolls_before_a_sharp_turn():
+    """J-tip bent away from the branch just ahead: roll toward it without advancing."""
+    agent = make_agent("expert")
+    action = agent.act(np.zeros(1), _info(9.0, 6.0, (0.0, 0.0, 1.0)))
+    assert action[0] <= 0.0 and abs(action[1]) > 0.5
+    aligned = make_agent("expert").act(np.zeros(1), _info(9.0, 6.0, (0.0, 1.0, 0.0)))
+    assert aligned[0] > 0.3
+
+
+def test_expert_retracts_when_the_wire_buckles():
+    """Insertion goes on while the tip stays put (a loop of slack forms): pull back."""
+    agent = make_agent("expert")
+    speeds = [agent.act(np.zeros(1), _info(5.0, 2.0 + i, (0.0, 0.0, 0.0)))[0] for i in range(6)]
+    assert speeds[0] > 0.0 and speeds[-1] < 0.0
+
+
+def test_expert_holds_to_roll_for_a_few_steps_only():
+    """Rolling in place before a sharp turn gives up after `align_steps` (no creep forever)."""
+    agent = make_agent("expert", align_steps=3)
+    info = _info(9.0, 6.0, (0.0, 0.0, 1.0))
+    speeds = [agent.act(np.zeros(1), info)[0] for _ in range(5)]
+    assert max(speeds[:3]) <= 0.0 and speeds[3] > 0.0
+
+
+def test_expert_off_path_only_when_remaining_grows():
+    """A tip near the wall that projects onto a side branch (on_path false, 2 mm off) is not a
+    failure unless the remaining path grows; then it pulls back ~pull_mm along the path."""
+    agent = make_agent("expert", pull_mm=4.0)
+    info = _info(5.0, 4.0, (0.0, 1.0, 0.0))
+    info.update(on_path=False, tip=info["tip"] + [0.0, 0.0, 2.0])
+    assert agent.act(np.zeros(1), info)[0] > 0.0
+    info["remaining_path_mm"] += 3.0
+    assert agent.act(np.zeros(1), info)[0] < 0.0
+    speeds = []
+    for x in (4.0, 2.5, 0.5):  # the tip comes back 1.5-2 mm a step
+        back = _info(x, 4.0, (0.0, 1.0, 0.0))
+        speeds.append(agent.act(np.zeros(1), back)[0])
+    assert speeds[:2] == [-1.0, -1.0] and speeds[-1] >= 0.0

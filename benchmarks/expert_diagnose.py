@@ -1,0 +1,97 @@
+"""Per-step trace of one scripted-expert episode (why does it fail?).
+
+    .venv/bin/python benchmarks/expert_diagnose.py --case 0 --target 3 --trial 0
+    .venv/bin/python benchmarks/expert_diagnose.py --case 1 --target 2 --set sim_insertion_kv=1e4 \
+        --agent-set patience=8 --every 5
+
+Seeds as in `coronarybench run` (protocol.trial_seed of the case name, target, trial). One line
+per step: action, tip arclength s along the planned path, tip distance to the path, lumen
+radius there, remaining path, on-path flag, wall load and distal-tip load (N), max wire
+penetration (mm), the insertion, and the expert's mode; then the end reason. Junctions on the
+planned path are listed first (their arclength), since most failures happen at or after one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from coronarybench.agents import make_agent
+from coronarybench.agents.expert import project_on_polyline
+from coronarybench.eval.protocol import trial_seed
+from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+
+def _kv(pairs: list[str]) -> dict:
+    out = {}
+    for p in pairs:
+        k, v = p.split("=", 1)
+        for cast in (int, float):
+            try:
+                out[k] = cast(v)
+                break
+            except ValueError:
+                pass
+        else:
+            out[k] = {"true": True, "false": False}.get(v.lower(), v)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--dataset", default="synthetic")
+    ap.add_argument("--split", default="test")
+    ap.add_argument("--case", type=int, default=0)
+    ap.add_argument("--target", type=int, default=0)
+    ap.add_argument("--trial", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="protocol base seed")
+    ap.add_argument("--every", type=int, default=1, help="print every N-th step (and events)")
+    ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
+    ap.add_argument("--agent-set", dest="agent_settings", action="append", default=[])
+    args = ap.parse_args()
+    env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **_kv(args.settings))
+    agent = make_agent("expert", **_kv(args.agent_settings))
+    name = env.cases.names[args.case]
+    seed = trial_seed(args.seed, name, args.target, args.trial)
+    obs, info = env.reset(seed=seed, options={"case": args.case, "target": args.target})
+    agent.reset(seed)
+    tree = env.cases.tree(args.case)
+    nodes = env._tgt.path
+    radii = tree.radii[nodes]
+    s_nodes = tree.arclength[nodes] - tree.arclength[nodes[0]]
+    junc = [f"{s:.0f}(r{tree.radii[n]:.2f})" for n, s in zip(nodes, s_nodes, strict=True)
+            if tree.n_children[n] > 1]  # fmt: skip
+    print(f"case {name} target {args.target} trial {args.trial} seed {seed}: path "
+          f"{info['remaining_path_mm']:.1f} mm, r {radii.max():.2f}->{radii.min():.2f} mm, "
+          f"junctions at s(mm) {' '.join(junc)}")  # fmt: skip
+    print("step   ins   rot      s     d     r    rem on  F(N) Ftip  pen   insr mode")
+    t0 = time.perf_counter()
+    step, done = 0, False
+    prev_mode = ""
+    while not done:
+        action = agent.act(obs, info)
+        obs, _, term, trunc, info = env.step(action)
+        step += 1
+        done = term or trunc
+        path = np.asarray(info["planned_path"])
+        s, d = project_on_polyline(path, info["tip"])
+        r = float(np.interp(s, s_nodes, radii))
+        pen = env._nav.sim.penetration()
+        mode = getattr(agent, "mode", "")
+        if step % args.every == 0 or done or mode != prev_mode or pen > 0.3:
+            print(f"{step:4d} {action[0]:+.2f} {action[1]:+.2f} {s:6.1f} {d:5.2f} {r:5.2f} "
+                  f"{info['remaining_path_mm']:6.1f} {int(info['on_path'])} "
+                  f"{info['wall_force_n']:5.2f} {env._forces[1]:4.2f} {pen:+.2f} "
+                  f"{info['insertion_mm']:6.1f} {mode}")  # fmt: skip
+        prev_mode = mode
+    m = info["metrics"]
+    end = "success" if m["success"] else info.get("sim_error_reason") or "timeout"
+    print(f"end: {end} after {step} steps, RD {m['relative_distance']:.2f}, "
+          f"max tip force {m['max_tip_force_n']:.2f} N "
+          f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
