@@ -26,7 +26,7 @@ sim)
   step 150 $TP --batch 16384
   step 100 $TP --batch 1024
   step 100 $TP --batch 256
-  step 560 $ST --total 1e6 --cases 4        # the throughput cases: is the 100-case bank the cost?
+  step 560 $ST --total 1e6                  # the 100 training cases
   ;;
 agents)
   export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3   # three processes share the GPU
