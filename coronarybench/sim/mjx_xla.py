@@ -45,9 +45,10 @@ def hoist_closed_over_constants() -> None:
     By default JAX embeds arrays a jitted function closes over as HLO constants, which XLA
     copies into the program and constant-folds. CoronaryNavMjx's step closes over the padded
     bank of every case: over the 100 training cases (14.6 MB) its step lowered to 31 MB of
-    HLO text, 2.6 MB with the bank hoisted (measured, jax 0.10.2), and a training-wrapped step
-    did not compile within 15 min on 2 CPU cores. `jax_use_simplified_jaxpr_constants` (a
-    process-wide JAX option, planned as its default) hoists them; older JAX lacks it.
+    HLO text, 2.6 MB with the bank hoisted (measured, jax 0.10.2: the size of the 4-case
+    program). `jax_use_simplified_jaxpr_constants` (a process-wide JAX option, planned as its
+    default) hoists them; older JAX lacks it. (The CPU compile of a training-wrapped step over
+    100 cases still took > 9 min with it, against 170 s over 4 cases: not explained yet.)
     """
     import jax
 
