@@ -47,8 +47,9 @@ def hoist_closed_over_constants() -> None:
     bank of every case: over the 100 training cases (14.6 MB) its step lowered to 31 MB of
     HLO text, 2.6 MB with the bank hoisted (measured, jax 0.10.2: the size of the 4-case
     program). `jax_use_simplified_jaxpr_constants` (a process-wide JAX option, planned as its
-    default) hoists them; older JAX lacks it. (The CPU compile of a training-wrapped step over
-    100 cases still took > 9 min with it, against 170 s over 4 cases: not explained yet.)
+    default) hoists them; older JAX lacks it. CPU compile times did not change with it (a
+    training-wrapped step over 100 cases: 146.7 s embedded, 145.6 s hoisted); the GPU effect is
+    not measured yet.
     """
     import jax
 
