@@ -20,23 +20,9 @@ import numpy as np
 
 from coronarybench.agents import make_agent
 from coronarybench.agents.expert import project_on_polyline
+from coronarybench.cli.run import _overrides
 from coronarybench.eval.protocol import trial_seed
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
-
-
-def _kv(pairs: list[str]) -> dict:
-    out = {}
-    for p in pairs:
-        k, v = p.split("=", 1)
-        for cast in (int, float):
-            try:
-                out[k] = cast(v)
-                break
-            except ValueError:
-                pass
-        else:
-            out[k] = {"true": True, "false": False}.get(v.lower(), v)
-    return out
 
 
 def main() -> None:
@@ -51,8 +37,8 @@ def main() -> None:
     ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
     ap.add_argument("--agent-set", dest="agent_settings", action="append", default=[])
     args = ap.parse_args()
-    env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **_kv(args.settings))
-    agent = make_agent("expert", **_kv(args.agent_settings))
+    env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **_overrides(tuple(args.settings)))
+    agent = make_agent("expert", **_overrides(tuple(args.agent_settings)))
     name = env.cases.names[args.case]
     seed = trial_seed(args.seed, name, args.target, args.trial)
     obs, info = env.reset(seed=seed, options={"case": args.case, "target": args.target})

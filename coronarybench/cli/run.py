@@ -20,6 +20,7 @@ from typing import Any
 
 import click
 
+from coronarybench.cli.recorder import Recorder
 from coronarybench.cli.training import LEARNED, check_learned, checkpoint_training, train_policy
 from coronarybench.errors import InputError
 
@@ -305,7 +306,7 @@ def run(
                 skip=set(journal.done),
             )
         else:
-            runner = _Recorder(env, video) if video else env
+            runner = Recorder(env, video) if video else env
             evaluate(runner, agent, protocol, names, on_episode=tick, skip=set(journal.done))
     keys = [(names[c], k, t) for c, k, t in episode_keys(protocol)]
     episodes = [journal.done[k][0] for k in keys]
@@ -334,53 +335,6 @@ def _make(make_agent, name: str, kwargs: dict[str, Any]):
         return make_agent(name, **kwargs)
     except TypeError as err:
         raise InputError("--agent-set", f"{name}: {err}") from None
-
-
-class _Recorder:
-    """Wraps the env: renders every step of the first episode and writes it as an mp4."""
-
-    def __init__(self, env, path: str) -> None:
-        self.env, self.path, self.frames, self.done = env, Path(path), [], False
-        if not self.path.parent.is_dir():
-            raise InputError(self.path, "folder of the video file does not exist")
-
-    def _grab(self) -> None:
-        if self.done:
-            return
-        try:
-            self.frames.append(self.env.render())
-        except Exception as err:  # noqa: BLE001  (any GL failure: say how to render headless)
-            raise InputError(
-                "--video",
-                f"MuJoCo cannot render here ({type(err).__name__}); set MUJOCO_GL=egl (needs "
-                "libegl1) or MUJOCO_GL=osmesa (needs libosmesa6)",
-            ) from None
-
-    def reset(self, **kwargs):
-        out = self.env.reset(**kwargs)
-        self._grab()
-        return out
-
-    def step(self, action):
-        out = self.env.step(action)
-        self._grab()
-        if (out[2] or out[3]) and not self.done:
-            self.done = True
-            self._write()
-        return out
-
-    def _write(self) -> None:
-        import cv2
-
-        h, w = self.frames[0].shape[:2]
-        fps = float(self.env.metadata.get("render_fps", 7.5))
-        vw = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-        if not vw.isOpened():
-            raise InputError(self.path, "cannot write the video file")
-        for f in self.frames:
-            vw.write(f[:, :, ::-1].copy())
-        vw.release()
-        self.frames = []
 
 
 def _print_summary(s: dict, episodes, path: Path) -> None:

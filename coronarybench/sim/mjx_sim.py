@@ -42,7 +42,12 @@ from coronarybench.sim.mjx_bank import (
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
 from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
-from coronarybench.sim.mjx_xla import CPU_XLA_FLAG, MATMUL_PRECISION, cpu_xla_flags
+from coronarybench.sim.mjx_xla import (
+    CPU_XLA_FLAG,
+    MATMUL_PRECISION,
+    cpu_xla_flags,
+    mjx_model_options,
+)
 from coronarybench.sim.scene import Scene, wire_geom_segments
 from coronarybench.sim.walls import place_local_pieces, quat_z_to
 
@@ -133,14 +138,7 @@ class MjxSim:
         self.scene = scene
         self.config = scene.config
         self.model = scene.model()
-        self.model.opt.jacobian = {
-            "dense": mujoco.mjtJacobian.mjJAC_DENSE,
-            "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
-            "auto": mujoco.mjtJacobian.mjJAC_AUTO,
-        }[jacobian]
-        solver, tolerance = self.config.mjx_solver_settings
-        self.model.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver.upper()}")
-        self.model.opt.tolerance = tolerance
+        mjx_model_options(self.model, self.config, jacobian)
         self.mx = mjx.put_model(self.model)
         self._d0 = mjx.make_data(self.mx)
         self.dtype = self._d0.qpos.dtype

@@ -55,3 +55,14 @@ def hoist_closed_over_constants() -> None:
 
     if "jax_use_simplified_jaxpr_constants" in jax.config.values:
         jax.config.update("jax_use_simplified_jaxpr_constants", True)
+
+
+def mjx_model_options(model, config, jacobian: str) -> None:
+    """Set the MjModel options MJX runs with: the Jacobian layout and MJX's own solver
+    (SimConfig.mjx_solver_settings; the CPU model keeps SimConfig.solver)."""
+    import mujoco
+
+    model.opt.jacobian = getattr(mujoco.mjtJacobian, f"mjJAC_{jacobian.upper()}")
+    solver, tolerance = config.mjx_solver_settings
+    model.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver.upper()}")
+    model.opt.tolerance = tolerance
