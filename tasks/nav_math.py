@@ -90,15 +90,18 @@ def eq3_reward(
     return terms
 
 
+ROLL_STREAM = 0x524F4C4C  # "ROLL": the second word of initial_roll's seed
+
+
 def initial_roll(seed: int) -> float:
     """The J-tip roll (rad, in [-π, π)) of an episode reset with integer `seed`.
 
     Host-side numpy on both backends, so a protocol trial (case, target, trial seed) starts
-    from the same wire on CPU MuJoCo and on MJX. It is the first draw of gymnasium's
-    ``np_random(seed)`` (PCG64 seeded with `seed`).
+    from the same wire on CPU MuJoCo and on MJX. Its own stream (seed, "roll"): the env's
+    ``np_random(seed)`` draws the case and target, and must not share the roll's first draw.
     """
     import math
 
     import numpy as np
 
-    return float(np.random.default_rng(int(seed)).uniform(-math.pi, math.pi))
+    return float(np.random.default_rng([int(seed), ROLL_STREAM]).uniform(-math.pi, math.pi))
