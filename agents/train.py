@@ -53,7 +53,7 @@ from coronarybench.agents.checkpoint import (  # read_checkpoint & co. are re-ex
 )
 from coronarybench.agents.replay import Transition
 from coronarybench.errors import InputError
-from coronarybench.tasks.functional import FunctionalEnv, wrap_for_training
+from coronarybench.tasks.functional import FunctionalEnv, env_jit, wrap_for_training
 
 
 class Learner(Protocol):
@@ -160,7 +160,7 @@ def make_evaluator(
             "finished": fin.mean(),
         }
 
-    return jax.jit(evaluate)
+    return env_jit(env, evaluate)
 
 
 def _env_max_steps(env: FunctionalEnv, cfg: TrainConfig) -> int:
@@ -217,7 +217,7 @@ def _make_iteration(env, learner: Learner, cfg: TrainConfig, traces: list[int]):
         stats = {k: v.sum() for k, v in stats.items()}
         return LoopState(ls, buf, env_state, rng), {**stats, "metrics": metrics}
 
-    return jax.jit(iteration, donate_argnums=0)
+    return env_jit(env, iteration, donate_argnums=0)
 
 
 def _init_loop(env, learner: Learner, capacity: int, key: jax.Array) -> LoopState:
@@ -253,7 +253,7 @@ def _compiled(env, learner: Learner, cfg: TrainConfig):
         iteration = _make_iteration(wenv, learner, cfg, traces)
         det = lambda p, o, k: learner.act(p, o, k, deterministic=True)  # noqa: E731
         evaluate = make_evaluator(env, det, cfg.eval_episodes, max_steps)
-        init_loop = jax.jit(lambda k: _init_loop(wenv, learner, cfg.replay_capacity, k))
+        init_loop = env_jit(env, lambda k: _init_loop(wenv, learner, cfg.replay_capacity, k))
         # The env and learner stay referenced here, so their ids are not reused.
         _COMPILED[key] = (env, learner, (wenv, iteration, evaluate, init_loop, traces))
     return _COMPILED[key][2]

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The GPU runs behind benchmarks.md's MJX and agent tables, one lent-GPU call each:
 #
-#   bash benchmarks/gpu_session.sh sim      # issue 4: throughput variants, 16,384 envs, 1e6-step stability
+#   bash benchmarks/gpu_session.sh sim      # issue 4: 1e6-step stability, 16,384 / 1,024 / 256 envs
 #   bash benchmarks/gpu_session.sh agents   # issue 6: SAC + TD3 trained on MJX, CEM-MPC, evaluated
+#
+# EXPERT=N also runs the scripted expert on the issue-6 evaluation episodes on N of the host's
+# CPU cores (JAX off the GPU) beside the GPU work, into $OUT/res.
 #
 # Output goes to $OUT (default ./gpu_out): gpu.log plus the results JSON files. Each command has
 # its own timeout and prints rows as they finish, so a call cut off at its limit still reports.
@@ -18,19 +21,24 @@ T0=$(date +%s)
 step() { local t=$1; shift; echo "=== [$(( $(date +%s) - T0 ))s] timeout $t: $*" | tee -a "$L"; timeout "$t" "$@" 2>&1 | grep -v "import warp\|import mujoco_warp" | tee -a "$L"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$L"
 PY="python3 -P"
+EVAL="--dataset synthetic --split test --targets 3 --trials 2"
+if [ -n "${EXPERT:-}" ]; then
+  (JAX_PLATFORMS=cpu timeout ${EXPERT_S:-560} $PY -m coronarybench.cli run --agent expert $EVAL \
+     --workers "$EXPERT" --out "$OUT/res" --quiet > "$OUT/expert.log" 2>&1;
+   echo "expert rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/expert.log") &
+fi
 case "${1:-}" in
 sim)
   TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu"
-  ST="$PY benchmarks/mjx_stability.py --batch 4096 --chunk 5 --schedule control"
-  step 120 $PY benchmarks/sim_throughput.py --steps 10 --schedule control --batch 4096 --cpu-steps 20
-  step 150 $TP --batch 16384
-  step 100 $TP --batch 1024
-  step 100 $TP --batch 256
-  step 560 $ST --total 1e6                  # the 100 training cases
+  # the 100 training cases; stops counting after 280 s of chunks (the table says how many ran)
+  step 440 $PY benchmarks/mjx_stability.py --batch 4096 --chunk 10 --schedule control \
+    --total 1e6 --max-wall ${STAB_S:-280} --json "$OUT/stability.json"
+  step 110 $TP --batch 16384
+  [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;
 agents)
   export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3   # three processes share the GPU
-  EVAL="--dataset synthetic --split test --targets 3 --trials 2 --backend mjx"
+  EVAL="$EVAL --backend mjx"
   for a in sac td3; do
     ($PY -m coronarybench.cli run --agent $a $EVAL --batch 120 --train-steps 100000000 \
        --num-envs 1024 --train-set max_wall_s=${WALL:-270} --train-set updates_per_chunk=128 \
@@ -45,4 +53,5 @@ agents)
   ;;
 *) echo "usage: $0 sim|agents" >&2; exit 2 ;;
 esac
+wait
 echo "=== done [$(( $(date +%s) - T0 ))s]" | tee -a "$L"

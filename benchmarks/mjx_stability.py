@@ -39,12 +39,18 @@ def main(argv: list[str] | None = None) -> None:
         help="task config override key=value (sim_<field> for SimConfig)",
     )
     p.add_argument("--schedule", choices=["episode", "control"], default="episode")
+    p.add_argument(
+        "--max-wall",
+        type=float,
+        default=math.inf,
+        help="stop after this many seconds of timed chunks; the table counts the chunks run",
+    )
     p.add_argument("--json", metavar="FILE")
     args = p.parse_args(argv)
 
-    from coronarybench.sim.mjx_sim import cpu_xla_flags
+    from coronarybench.sim.mjx_sim import cpu_backend_env
 
-    os.environ["XLA_FLAGS"] = cpu_xla_flags()
+    os.environ.update(cpu_backend_env())
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -52,7 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     from coronarybench.cli.bench import versions
     from coronarybench.cli.run import _overrides
     from coronarybench.tasks.coronary_nav_mjx import CoronaryNavMjx
-    from coronarybench.tasks.functional import wrap_for_training
+    from coronarybench.tasks.functional import env_jit, with_env_arrays, wrap_for_training
 
     t0 = time.perf_counter()
     env = CoronaryNavMjx(
@@ -90,15 +96,23 @@ def main(argv: list[str] | None = None) -> None:
         stats = {"max_pen": jnp.nanmax(pen), "counts": counts}
         return (state, a, key, k + 1), stats
 
-    @jax.jit
-    def run(carry):
-        return jax.lax.scan(chunk, carry, None, length=args.chunk)
-
     key = jax.random.PRNGKey(args.seed)
     t0 = time.perf_counter()
-    state = jax.block_until_ready(jax.jit(train.reset)(key))
+    state = jax.block_until_ready(env_jit(env, train.reset)(key))
     print(f"reset compile + run {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     carry = (state, jnp.zeros((args.batch, 2), jnp.float32), key, jnp.int32(0))
+    # No weak types in the carry, so the scan's output carry has the input's exact types.
+    carry = jax.tree.map(lambda x: jnp.asarray(x, dtype=x.dtype), carry)
+    # Compiled ahead of time: the compile is timed apart from the first run.
+    g, arrays = with_env_arrays(env, lambda c: jax.lax.scan(chunk, c, None, length=args.chunk))
+    t0 = time.perf_counter()
+    compiled = jax.jit(g).lower(arrays, carry).compile()
+    compile_s = time.perf_counter() - t0
+    print(f"chunk compile {compile_s:.1f} s", file=sys.stderr, flush=True)
+
+    def run(carry):
+        return compiled(arrays, carry)
+
     n_calls = max(2, int(np.ceil(args.total / (args.batch * args.chunk))))
     totals = {k: 0 for k in (*keys, "outside_0.2mm", "episodes")}
     max_pen = -np.inf
@@ -110,25 +124,27 @@ def main(argv: list[str] | None = None) -> None:
             totals[k] += int(np.sum(c["counts"][k]))
         max_pen = max(max_pen, float(np.nanmax(c["max_pen"])))
 
-    # Two untimed chunks: the first compiles; the scan's output carry can differ from the
-    # reset's in weak types, which compiles `run` once more on the second call.
-    warm_s = []
+    warm_s = []  # two untimed chunks (first-run allocation, autotuned kernels)
     for _ in range(2):
         t0 = time.perf_counter()
         carry, stats = jax.block_until_ready(run(carry))
         warm_s.append(time.perf_counter() - t0)
         count(stats)
-    compile_s = warm_s[0]
     print(
-        f"compile + first chunk {warm_s[0]:.1f} s, second chunk {warm_s[1]:.1f} s "
+        f"first chunk {warm_s[0]:.1f} s, second chunk {warm_s[1]:.1f} s "
         f"({traces[0]} trace(s) of the chunk)",
         file=sys.stderr,
         flush=True,
     )
     t0 = time.perf_counter()
+    ran = 2
     for i in range(n_calls - 2):
+        if time.perf_counter() - t0 > args.max_wall:
+            print(f"  --max-wall {args.max_wall:g} s reached", file=sys.stderr, flush=True)
+            break
         carry, stats = run(carry)
         count(stats)
+        ran += 1
         if (i + 1) % 10 == 0 or i < 3:  # early rows too: a cut-off run still reports
             done = (i + 3) * args.batch * args.chunk
             print(
@@ -138,8 +154,8 @@ def main(argv: list[str] | None = None) -> None:
                 flush=True,
             )
     wall = time.perf_counter() - t0
-    steps = n_calls * args.batch * args.chunk  # counted (all chunks)
-    timed = (n_calls - 2) * args.batch * args.chunk
+    steps = ran * args.batch * args.chunk  # counted (all chunks)
+    timed = (ran - 2) * args.batch * args.chunk
     v = versions()
     dev = jax.devices()[0]
     print(

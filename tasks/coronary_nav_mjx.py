@@ -17,9 +17,10 @@ every wire capsule (`wirep{p}`; tip: segments within `tip_length_mm` of the tip)
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import jax
@@ -29,7 +30,6 @@ from flax import struct
 
 from coronarybench.sim import MotionSpec, build_scene, load_guidewire, make_case
 from coronarybench.sim.mjx_sim import CaseBank, MjxSim, SimState, case_bank, centers_at
-from coronarybench.sim.mjx_xla import hoist_closed_over_constants
 from coronarybench.tasks import nav_math
 from coronarybench.tasks.cases import CaseSet, case_targets, resolve_cases
 from coronarybench.tasks.config import NavConfig, default_config
@@ -120,7 +120,6 @@ class CoronaryNavMjx:
         self.max_nodes = max_nodes
         trees = [self.cases.tree(i) for i in range(len(self.cases))]
         self.bank = self.make_bank(trees, self.cases.names)
-        hoist_closed_over_constants()  # step and reset close over the bank: not as constants
         longest = float(jnp.max(self.bank.target_dist[:, :, 0]))
         self.max_waypoints = max_waypoints or int(math.ceil(longest / cfg.waypoint_spacing_mm)) + 2
 
@@ -164,6 +163,15 @@ class CoronaryNavMjx:
         )
 
     # ------------------------------------------------------------------ functional API
+    @contextlib.contextmanager
+    def bound(self, bank: NavBank) -> Iterator[None]:
+        """Within it, reset and step read `bank` (a traced argument: `functional.env_jit`)."""
+        saved, self.bank = self.bank, bank
+        try:
+            yield
+        finally:
+            self.bank = saved
+
     def reset(self, rng: jax.Array, case_id=None, target_id=None, roll=None) -> State:
         return self.reset_with(self.bank, rng, case_id, target_id, roll)
 

@@ -28,6 +28,7 @@ Wrappers, innermost first (`wrap_for_training` applies them in this order):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import jax
@@ -209,6 +210,37 @@ class EpisodeMetricsWrapper(Wrapper):
             "episode_done": done.astype(jnp.float32),
         }
         return stepped.replace(info=info)
+
+
+def with_env_arrays(env: Any, fn: Callable[..., Any]) -> tuple[Callable[..., Any], Any]:
+    """``(g, arrays)`` with ``g(arrays, *args) == fn(*args)``: the env's data as an argument.
+
+    An env whose unwrapped object has ``bank`` and ``bound(bank)`` (CoronaryNavMjx: the padded
+    arrays of every case) reads them from itself in reset/step. Jitted as a closure, they would
+    be embedded in the program as constants: copied into the HLO (4 cases: 4.6 M chars) and
+    folded by XLA, which made compile and run times grow with the case count. Jit `g` instead
+    and pass `arrays`; within `g`'s trace the env reads the traced argument. Other envs:
+    ``arrays`` is None and `g` ignores it.
+    """
+    base = getattr(env, "unwrapped", env)
+    bound = getattr(base, "bound", None)
+    if bound is None:
+        return (lambda arrays, *args: fn(*args)), None
+
+    def g(arrays: Any, *args: Any) -> Any:
+        with bound(arrays):
+            return fn(*args)
+
+    return g, base.bank
+
+
+def env_jit(env: Any, fn: Callable[..., Any], donate_argnums: int | tuple[int, ...] = ()):
+    """``jax.jit(fn)`` for a function that runs `env`, its data passed as an argument
+    (`with_env_arrays`); `donate_argnums` index `fn`'s arguments."""
+    g, arrays = with_env_arrays(env, fn)
+    donate = (donate_argnums,) if isinstance(donate_argnums, int) else tuple(donate_argnums)
+    jitted = jax.jit(g, donate_argnums=tuple(i + 1 for i in donate))
+    return lambda *args: jitted(arrays, *args)
 
 
 def wrap_for_training(env: FunctionalEnv, num_envs: int) -> VmapWrapper:

@@ -232,9 +232,9 @@ def sim(
     if backend == "cpu":
         out = bench_cpu(spec, steps, config, seed)
     else:
-        from coronarybench.sim.mjx_sim import cpu_xla_flags
+        from coronarybench.sim.mjx_sim import cpu_backend_env
 
-        os.environ["XLA_FLAGS"] = cpu_xla_flags()  # before JAX starts its backend
+        os.environ.update(cpu_backend_env())  # before JAX starts its backend
         opts = {"schedule": schedule, "wall_every": wall_every}
         out = bench_mjx(spec, batch, steps, config, seed, opts, profile_dir)
     out.update({"case": spec, "sim_config": asdict(config), "versions": versions()})

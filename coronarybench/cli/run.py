@@ -181,9 +181,9 @@ def run(
     --backend mjx evaluates batches of episodes on the MJX env (the expert is CPU-only).
     """
     if backend == "mjx" or train_steps is not None:
-        from coronarybench.sim.mjx_sim import cpu_xla_flags
+        from coronarybench.sim.mjx_sim import cpu_backend_env
 
-        os.environ["XLA_FLAGS"] = cpu_xla_flags()  # before JAX starts its backend
+        os.environ.update(cpu_backend_env())  # before JAX starts its backend
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 

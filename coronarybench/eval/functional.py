@@ -15,6 +15,7 @@ TD3 agent, or uniform random actions. Duck-typed: eval imports neither tasks nor
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Collection, Sequence
 from typing import Any
@@ -26,6 +27,7 @@ import numpy as np
 from coronarybench.errors import InputError
 from coronarybench.eval.protocol import Protocol, episode_keys, trial_seed
 from coronarybench.eval.results import Episode
+from coronarybench.tasks.functional import with_env_arrays
 
 FunctionalPolicy = Callable[[Any, Any, jax.Array], tuple[jax.Array, Any]]
 
@@ -86,8 +88,9 @@ def evaluate_functional(
     # An env with `trial_roll(seed)` (CoronaryNavMjx) starts each trial from the CPU env's roll.
     trial_roll = getattr(env, "trial_roll", None)
     roll_spec = jax.ShapeDtypeStruct((b,), jnp.float32) if trial_roll else None
-    run = jax.jit(_batch_runner(env, policy, init_carry, int(max_steps)))
-    run = run.lower(spec, spec, spec, roll_spec).compile()
+    runner, arrays = with_env_arrays(env, _batch_runner(env, policy, init_carry, int(max_steps)))
+    compiled = jax.jit(runner).lower(arrays, spec, spec, spec, roll_spec).compile()
+    run = functools.partial(compiled, arrays)
     stats = {"compile_s": time.perf_counter() - t0, "run_s": 0.0, "batches": 0, "env_steps": 0}
     out: list[Episode] = []
     for start in range(0, len(todo), b):

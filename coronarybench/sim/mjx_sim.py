@@ -45,6 +45,7 @@ from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
 from coronarybench.sim.mjx_xla import (
     CPU_XLA_FLAG,
     MATMUL_PRECISION,
+    cpu_backend_env,
     cpu_xla_flags,
     mjx_model_options,
 )
@@ -62,6 +63,7 @@ __all__ = [
     "case_bank",
     "catheter_at",
     "centers_at",
+    "cpu_backend_env",
     "cpu_xla_flags",
     "displacement_of",
     "signed_distance",

@@ -1,7 +1,8 @@
 """XLA settings that MJX needs: the CPU fusion-emitter flag and the matmul precision.
 
-`cpu_xla_flags` builds the XLA_FLAGS of a process before its JAX backend starts (tests and
-benchmarks pass it to a subprocess); `MATMUL_PRECISION` wraps MjxSim's reset and step traces.
+`cpu_backend_env` gives the environment variables a process needs before its JAX backend starts
+(XLA_FLAGS from `cpu_xla_flags`, and NPROC; tests and benchmarks pass them to a subprocess);
+`MATMUL_PRECISION` wraps MjxSim's reset and step traces.
 """
 
 from __future__ import annotations
@@ -31,30 +32,27 @@ def cpu_xla_flags(environ: dict[str, str] | None = None) -> str:
     return f"{flags} {CPU_XLA_FLAG}".strip()
 
 
+def cpu_backend_env(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """``{"XLA_FLAGS": cpu_xla_flags(), "NPROC": "1"}`` (a caller's own NPROC is kept).
+
+    jaxlib 0.10's batched LAPACK kernels (MJX's Cholesky of the mass matrix, vmapped over
+    envs) split a batch over XLA's CPU thread pool and wait for the pieces from inside a pool
+    thread. When as many such kernels run at once as the pool has threads, all of them wait
+    and none runs: the process hangs at 0 % CPU (measured here on 2 cores: gdb shows both pool
+    threads in `spotrf` / `ParallelBatchMap`; the MJX step of the default wire over 8 envs
+    never returned; jax-ml/jax reports the same for batched `det`). XLA sizes its pool from
+    NPROC when it is set; with one thread the kernels run each batch serially.
+    """
+    env = os.environ if environ is None else environ
+    return {"XLA_FLAGS": cpu_xla_flags(env), "NPROC": env.get("NPROC", "1")}
+
+
 def _jaxlib_version() -> tuple[int, int]:
     """(major, minor) of the installed jaxlib, read without starting JAX."""
     from importlib.metadata import version
 
     major, minor = version("jaxlib").split(".")[:2]
     return int(major), int(minor)
-
-
-def hoist_closed_over_constants() -> None:
-    """Have jit pass closed-over arrays (CoronaryNavMjx's bank of cases) as arguments.
-
-    By default JAX embeds arrays a jitted function closes over as HLO constants, which XLA
-    copies into the program and constant-folds. CoronaryNavMjx's step closes over the padded
-    bank of every case: over the 100 training cases (14.6 MB) its step lowered to 31 MB of
-    HLO text, 2.6 MB with the bank hoisted (measured, jax 0.10.2: the size of the 4-case
-    program). `jax_use_simplified_jaxpr_constants` (a process-wide JAX option, planned as its
-    default) hoists them; older JAX lacks it. CPU compile times did not change with it (a
-    training-wrapped step over 100 cases: 146.7 s embedded, 145.6 s hoisted); the GPU effect is
-    not measured yet.
-    """
-    import jax
-
-    if "jax_use_simplified_jaxpr_constants" in jax.config.values:
-        jax.config.update("jax_use_simplified_jaxpr_constants", True)
 
 
 def mjx_model_options(model, config, jacobian: str) -> None:

@@ -1,7 +1,7 @@
 """CEM-MPC: config checks, done-masking, determinism and warm start, PointReach, MJX smoke.
 
 The MJX test runs in a subprocess (this file run as a script) with XLA's CPU fusion emitters
-off (mjx_sim.cpu_xla_flags), as tests/tasks/test_coronary_nav_mjx.py; a 25 mm wire on the
+off (mjx_sim.cpu_backend_env), as tests/tasks/test_coronary_nav_mjx.py; a 25 mm wire on the
 short straight vessel and a tiny planner keep its compile near a minute.
 """
 
@@ -204,9 +204,9 @@ def test_agent_protocol():
 
 # ----------------------------------------------------------------------------- subprocess
 def _isolated(func: str, timeout: int = 600) -> dict:
-    from coronarybench.sim.mjx_sim import cpu_xla_flags
+    from coronarybench.sim.mjx_sim import cpu_backend_env
 
-    env = dict(os.environ, XLA_FLAGS=cpu_xla_flags(), JAX_ENABLE_X64="0")
+    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
     proc = subprocess.run(
         [sys.executable, __file__, func], env=env, capture_output=True, text=True, timeout=timeout
     )

@@ -1,7 +1,7 @@
 """`coronarybench bench sim`: CPU in process, MJX in a fresh interpreter; bad input exits 2.
 
 The MJX run is a subprocess because the command sets XLA_FLAGS (CPU fusion emitters off, see
-mjx_sim.cpu_xla_flags) before JAX starts, which an in-process call after other JAX tests
+mjx_sim.cpu_backend_env) before JAX starts, which an in-process call after other JAX tests
 could not do. A 20 mm wire keeps its compile short.
 """
 

@@ -1,7 +1,7 @@
 """MJX physics: case arrays, wall placement, and parity with CPU MuJoCo in float64.
 
 The MJX runs go to a subprocess (this file run as a script): float64 needs JAX_ENABLE_X64 at
-start-up, and MJX's chain kinematics needs XLA's CPU fusion emitters off (mjx_sim.cpu_xla_flags)
+start-up, and MJX's chain kinematics needs XLA's CPU fusion emitters off (mjx_sim.cpu_backend_env)
 before the JAX backend starts; neither may leak into the other tests of the pytest process.
 """
 
@@ -30,9 +30,9 @@ PARITY_TOL_MM = 1.0
 
 def _isolated(func: str, x64: bool = False, timeout: int = 1200) -> dict:
     """Run `func` of this file in a fresh interpreter (own JAX flags); its JSON output."""
-    from coronarybench.sim.mjx_sim import cpu_xla_flags
+    from coronarybench.sim.mjx_sim import cpu_backend_env
 
-    env = dict(os.environ, XLA_FLAGS=cpu_xla_flags(), JAX_ENABLE_X64="1" if x64 else "0")
+    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="1" if x64 else "0")
     proc = subprocess.run(
         [sys.executable, __file__, func],
         env=env,

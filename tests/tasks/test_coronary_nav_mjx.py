@@ -1,7 +1,7 @@
 """Functional CoronaryNav on MJX: the CPU env's observation and reward, jit/vmap shapes, no retrace.
 
 The JAX work runs in a subprocess (this file run as a script) with XLA's CPU fusion emitters
-off (mjx_sim.cpu_xla_flags), which MJX's chain kinematics needs and which must not leak into
+off (mjx_sim.cpu_backend_env), which MJX's chain kinematics needs and which must not leak into
 the rest of the pytest process. A 25 mm, 8-segment wire keeps the compiles short; the parity
 of the default model is tests/sim/test_mjx_sim.py's.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -20,9 +21,9 @@ CASES = "shape:curved,ybif"
 
 
 def _isolated(func: str, timeout: int = 900) -> dict:
-    from coronarybench.sim.mjx_sim import cpu_xla_flags
+    from coronarybench.sim.mjx_sim import cpu_backend_env
 
-    env = dict(os.environ, XLA_FLAGS=cpu_xla_flags(), JAX_ENABLE_X64="0")
+    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
     proc = subprocess.run(
         [sys.executable, __file__, func], env=env, capture_output=True, text=True, timeout=timeout
     )
@@ -138,17 +139,31 @@ def vmapped() -> dict:
     import jax.numpy as jnp
 
     from coronarybench.tasks.coronary_nav_mjx import CoronaryNavMjx
-    from coronarybench.tasks.functional import observation_size_of, wrap_for_training
+    from coronarybench.tasks.functional import (
+        env_jit,
+        observation_size_of,
+        with_env_arrays,
+        wrap_for_training,
+    )
 
     env = CoronaryNavMjx(dataset=CASES, **SHORT)
     train = wrap_for_training(env, 2)
-    reset, step = jax.jit(train.reset), jax.jit(train.step)
+    reset, step = env_jit(env, train.reset), env_jit(env, train.step)
     state = reset(jax.random.PRNGKey(1))
     shapes_ok, finite = [], []
     for k in range(3):
         a = jnp.asarray([[1.0, 0.3], [0.5, -1.0]], jnp.float32) * (1 - 2 * (k == 2))
+        closure = jax.jit(train.step)(state, a)  # the bank embedded: same numbers
         state = step(state, a)
         finite.append(bool(jnp.all(jnp.isfinite(state.obs))))
+    # The bank's (cases, targets, nodes) distance table: a constant only in the closure's HLO.
+    dims = "x".join(map(str, env.bank.target_dist.shape))
+    const = re.compile(rf"stablehlo.constant dense<[^>]*> : tensor<{dims}x")
+    g, arrays = with_env_arrays(env, train.step)
+    bank_in_hlo = [
+        bool(const.search(jax.jit(g).lower(arrays, state, a).as_text())),
+        bool(const.search(jax.jit(train.step).lower(state, a).as_text())),
+    ]
     shapes_ok = {
         "obs": list(state.obs.shape),
         "obs_dtype": str(state.obs.dtype),
@@ -170,6 +185,8 @@ def vmapped() -> dict:
     }
     return {
         **shapes_ok,
+        "bank_in_hlo": bank_in_hlo,
+        "closure_obs": float(jnp.max(jnp.abs(closure.obs - state.obs))),
         "finite": finite,
         "observation_size": [observation_size_of(train), env.observation_size],
     }
@@ -207,6 +224,8 @@ def test_jit_vmap_shapes_and_finiteness():
     assert all(out["finite"]) and out["metrics_finite"]
     assert out["sim_error"] == [0.0, 0.0] and max(out["penetration"]) < 0.2
     assert min(out["insertion"]) > 0.0
+    # env_jit passes the bank as an argument (a closure embeds it), with the same results.
+    assert out["bank_in_hlo"] == [False, True] and out["closure_obs"] < 1e-5
 
 
 if __name__ == "__main__":
