@@ -2,7 +2,8 @@
 # The GPU runs behind benchmarks.md's MJX and agent tables, one lent-GPU call each:
 #
 #   bash benchmarks/gpu_session.sh sim      # issue 4: 1e6-step stability, 16,384 / 1,024 / 256 envs
-#   bash benchmarks/gpu_session.sh agents   # issue 6: SAC + TD3 trained on MJX, CEM-MPC, evaluated
+#   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
+#                                                     # on MJX (learned ones) and evaluated
 #
 # EXPERT=N also runs the scripted expert on the issue-6 evaluation episodes on N of the host's
 # CPU cores (JAX off the GPU) beside the GPU work, into $OUT/res.
@@ -37,19 +38,21 @@ sim)
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;
 agents)
-  export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3   # three processes share the GPU
-  EVAL="$EVAL --backend mjx"
-  for a in sac td3; do
-    ($PY -m coronarybench.cli run --agent $a $EVAL --batch 120 --train-steps 100000000 \
-       --num-envs 1024 --train-set max_wall_s=${WALL:-270} --train-set updates_per_chunk=128 \
-       --train-set eval_every=0 --train-set eval_episodes=32 --train-set eval_max_steps=100 \
-       --train-set log_every=100000 --log-dir "$OUT/${a}_train" --out "$OUT/res" \
-       > "$OUT/$a.log" 2>&1; echo "$a rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/$a.log") &
-  done
-  ($PY -m coronarybench.cli run --agent cem-mpc $EVAL --cases 2 --batch 12 --agent-set horizon=3 \
-     --agent-set samples=16 --agent-set elites=4 --agent-set iterations=1 --out "$OUT/res" \
-     > "$OUT/cem.log" 2>&1; echo "cem rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/cem.log") &
-  wait
+  # One process at a time: sharing the card (session 5) left neither training run a log row
+  # within 545 s. AGENT picks one agent per lent-GPU call (default sac); WALL is the training
+  # budget (compile included); the evaluation follows on the same card.
+  a=${AGENT:-sac}
+  if [ "$a" = cem-mpc ]; then
+    step ${TIMEOUT:-540} $PY -m coronarybench.cli run --agent cem-mpc $EVAL --backend mjx --cases 2 \
+      --batch 12 --agent-set horizon=3 --agent-set samples=16 --agent-set elites=4 \
+      --agent-set iterations=1 --out "$OUT/res"
+  else
+    step ${TIMEOUT:-540} $PY -m coronarybench.cli run --agent "$a" $EVAL --backend mjx --batch 120 \
+      --train-steps 100000000 --num-envs 1024 --train-set max_wall_s=${WALL:-240} \
+      --train-set updates_per_chunk=128 --train-set eval_every=0 --train-set log_every=50000 \
+      --train-set eval_episodes=32 --train-set eval_max_steps=100 \
+      --log-dir "$OUT/${a}_train" --out "$OUT/res"
+  fi
   ;;
 *) echo "usage: $0 sim|agents" >&2; exit 2 ;;
 esac
