@@ -19,10 +19,9 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
 - prolapse: with the tip held in a narrow branch, insertion went into a growing loop of slack in
   the wide proximal vessel until the shaft's wall load passed the 2 N error limit; slack over
   `slack_mm` counts as a failed try;
-- NOT handled: the insertion drive is a velocity servo (stall load ~ SimConfig.insertion_kv x
-  speed: 1.5 N at full speed since session 5, 0.5 N before, when the wire stalled in tight
-  bends at test/1 s ~ 50-55 mm); pushing at full speed when it stalled made the tip pierce a
-  0.6 mm lumen (test/0 target 0), so it is not done;
+- NOT handled: the insertion drive is a velocity servo (stall load ~0.5 N x speed command), so
+  the wire stalls in tight bends (test/1 s ~ 50-55 mm); pushing at full speed there when it
+  stalled made the tip pierce a 0.6 mm lumen (test/0 target 0), so it is not done;
 - roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction.
 """
 

@@ -26,7 +26,7 @@ class NavConfig:
     stuck_mm: float = 0.2
     stuck_steps: int = 5
     # Simulation error: NaN / bad acceleration, wire surface this far outside the lumen, or a
-    # wall contact force above the limit (the drive stalls at 1.5 N; more means a blow-up).
+    # wall contact force above the limit (the drive stalls at 0.5 N; more means a blow-up).
     max_penetration_mm: float = 1.0
     max_wall_force_n: float = 2.0
     tip_length_mm: float = 5.0  # distal part whose contacts count as tip force / tip contact

@@ -63,12 +63,12 @@ class SimConfig:
     # 600 mm/s); the gain itself bounds the stall force to kv·u_max.
     max_insertion_mm_s: float = 25.0
     max_rotation_rad_s: float = math.pi
-    # Stall force kv · 25 mm/s. 0.2 N (kv 8e3) jammed the expert's wire at ~65 mm; 0.5 N (2e4,
-    # sessions 2-4) stalled slow pushes in tight bends. 1.5 N: on 48 paired expert episodes
-    # (synthetic test/0-7 x 3 targets x 2 trials) success 16 -> 23 (7 wins, 0 losses), sim
-    # errors 4 -> 1; random-action containment about as before (benchmarks.md, "Drive stall
-    # force").
-    insertion_kv: float = 6.0e4  # g/s: stall force 6e4 · 25 mm/s = 1.5e6 g·mm/s² = 1.5 N
+    # A 0.2 N stall force (kv 8e3) kept synthetic test/0-5 within 0.17 mm over 400 random steps
+    # (0.72 mm at 0.5 N) but not held-out test/6-9 over 2,500 (up to 2.2 mm), and it jammed the
+    # expert's wire at ~65 mm both ways; 0.5 N it is (benchmarks.md, "Drive stall force").
+    # 1.5 N (6e4) helped the expert on 48 paired test episodes (7 wins, 0 losses) but sent it
+    # into the wrong branch of a Y bifurcation (tests/agents/test_expert.py): not the default.
+    insertion_kv: float = 2.0e4  # g/s: stall force 2e4 · 25 mm/s = 5e5 g·mm/s² = 0.5 N
     rotation_kv: float = 3.0e5  # g·mm²/s: stall torque 3e5 · π ≈ 1e6 g·mm²/s² = 1e-3 N·m
     # Guide catheter and start pose.
     catheter_radius_mm: float = 0.9  # 6F guide, 1.8 mm lumen (clipped to the inlet radius)
