@@ -31,9 +31,9 @@ fi
 case "${1:-}" in
 sim)
   TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu"
-  # the 100 training cases; stops counting after 280 s of chunks (the table says how many ran)
+  # the 100 training cases; stops counting after 240 s of chunks (the table says how many ran)
   step 440 $PY benchmarks/mjx_stability.py --batch 4096 --chunk 10 --schedule control \
-    --total 1e6 --max-wall ${STAB_S:-280} --json "$OUT/stability.json"
+    --total 1e6 --max-wall ${STAB_S:-240} --json "$OUT/stability.json"
   step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;
