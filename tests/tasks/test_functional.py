@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,8 +17,10 @@ from coronarybench.tasks.functional import (
     VmapWrapper,
     advance_steps,
     check_env,
+    env_jit,
     initial_info,
     observation_size_of,
+    with_env_arrays,
     wrap_for_training,
 )
 
@@ -155,3 +159,64 @@ def test_episode_metrics_batched_under_scan():
     np.testing.assert_allclose(ep["metrics/t"][2], [6, 6])
     np.testing.assert_allclose(ep["final/t"][2], [3, 3])
     np.testing.assert_allclose(s.info["episode_running"]["return"], [1, 1])
+
+
+class Banked:
+    """An env-like object with a data bank read in its functions (as CoronaryNavMjx)."""
+
+    def __init__(self) -> None:
+        self.bank = {"table": jnp.arange(1000, dtype=jnp.float32)}
+
+    @property
+    def unwrapped(self):
+        return self
+
+    def bound(self, bank):
+        import contextlib
+
+        @contextlib.contextmanager
+        def swap():
+            saved, self.bank = self.bank, bank
+            try:
+                yield
+            finally:
+                self.bank = saved
+
+        return swap()
+
+    def lookup(self, x: jax.Array, i: jax.Array) -> jax.Array:
+        return x + self.bank["table"][i]
+
+
+def test_env_jit_passes_the_bank_as_an_argument():
+    env = Banked()
+    g, arrays = with_env_arrays(env, env.lookup)
+    x, i = jnp.ones(3, jnp.float32), jnp.int32(7)
+    const = re.compile(r"stablehlo.constant dense<[^>]*> : tensor<1000xf32>")
+
+    def main_args(text: str) -> str:
+        return next(line for line in text.splitlines() if "func.func public @main" in line)
+
+    text = jax.jit(g).lower(arrays, x, i).as_text()
+    assert "tensor<1000xf32>" in main_args(text) and not const.search(text)
+    closure = jax.jit(env.lookup).lower(x, i).as_text()  # the closure embeds the bank
+    assert "tensor<1000xf32>" not in main_args(closure) and const.search(closure)
+    np.testing.assert_array_equal(env_jit(env, env.lookup)(x, i), x + 7.0)
+    assert env.bank is arrays  # restored after the trace
+
+
+def test_env_jit_donates_the_named_argument():
+    env = Banked()
+    x = jnp.ones(3, jnp.float32)
+    out = env_jit(env, env.lookup, donate_argnums=0)(x, jnp.int32(2))
+    np.testing.assert_array_equal(out, np.full(3, 3.0))
+    assert x.is_deleted()  # fn's argument 0, not the bank in front of it
+    assert not env.bank["table"].is_deleted()
+    y = jnp.ones(3, jnp.float32)
+    env_jit(env, env.lookup)(y, jnp.int32(2))
+    assert not y.is_deleted()
+
+
+def test_env_jit_plain_for_envs_without_a_bank():
+    g, arrays = with_env_arrays(Counter(), lambda a: a * 2)
+    assert arrays is None and float(g(None, jnp.float32(3.0))) == 6.0
