@@ -28,7 +28,7 @@ def main() -> None:
     p.add_argument("--lower-only", action="store_true", help="print the HLO size, skip compiling")
     args = p.parse_args()
 
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     os.environ.update(cpu_backend_env())
     import jax

@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--json", metavar="FILE")
     args = p.parse_args(argv)
 
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     os.environ.update(cpu_backend_env())
     import jax

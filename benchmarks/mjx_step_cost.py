@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--schedule", choices=["episode", "control"], default="control")
     args = p.parse_args(argv)
 
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     os.environ.update(cpu_backend_env())
     import jax
@@ -50,22 +50,17 @@ def main(argv: list[str] | None = None) -> None:
     key = jax.random.PRNGKey(0)
     g, arrays = with_env_arrays(env, train.reset)
     wrapped_state = jax.block_until_ready(jax.jit(g)(arrays, key))
-    nav_state = jax.tree.map(lambda x: x, wrapped_state)  # the same leaves; nav ignores extras
     action = jnp.full((args.batch, 2), 0.5, jnp.float32)
 
     def sim_step(bank, st, a):
         return jax.vmap(env.sim.step, in_axes=(None, 0, 0))(bank.cases, st, a)
-
-    def nav_step(bank, s, a):
-        with env.bound(bank):
-            return jax.vmap(env.step)(s, a)
 
     def chunk(s, a):
         return jax.lax.scan(lambda c, _: (train.step(c, a), None), s, None, length=args.length)[0]
 
     programs = {
         "sim": (sim_step, wrapped_state.data.sim, 1),
-        "nav": (nav_step, nav_state, 1),
+        "nav": (with_env_arrays(env, jax.vmap(env.step))[0], wrapped_state, 1),
         "wrapped": (with_env_arrays(env, train.step)[0], wrapped_state, 1),
         "chunk": (with_env_arrays(env, chunk)[0], wrapped_state, args.length),
     }

@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--no-cpu", action="store_true", help="skip the CPU single-env run")
     args = p.parse_args(argv)
 
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     os.environ.update(cpu_backend_env())  # before JAX starts (CPU-only flag)
     from coronarybench.cli.bench import bench_cpu, bench_mjx, versions

@@ -232,7 +232,7 @@ def sim(
     if backend == "cpu":
         out = bench_cpu(spec, steps, config, seed)
     else:
-        from coronarybench.sim.mjx_sim import cpu_backend_env
+        from coronarybench.sim.mjx_xla import cpu_backend_env
 
         os.environ.update(cpu_backend_env())  # before JAX starts its backend
         opts = {"schedule": schedule, "wall_every": wall_every}

@@ -181,7 +181,7 @@ def run(
     --backend mjx evaluates batches of episodes on the MJX env (the expert is CPU-only).
     """
     if backend == "mjx" or train_steps is not None:
-        from coronarybench.sim.mjx_sim import cpu_backend_env
+        from coronarybench.sim.mjx_xla import cpu_backend_env
 
         os.environ.update(cpu_backend_env())  # before JAX starts its backend
     from rich.console import Console

@@ -45,7 +45,6 @@ from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
 from coronarybench.sim.mjx_xla import (
     CPU_XLA_FLAG,
     MATMUL_PRECISION,
-    cpu_backend_env,
     cpu_xla_flags,
     mjx_model_options,
 )
@@ -63,7 +62,6 @@ __all__ = [
     "case_bank",
     "catheter_at",
     "centers_at",
-    "cpu_backend_env",
     "cpu_xla_flags",
     "displacement_of",
     "signed_distance",

@@ -204,7 +204,7 @@ def test_agent_protocol():
 
 # ----------------------------------------------------------------------------- subprocess
 def _isolated(func: str, timeout: int = 600) -> dict:
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
     proc = subprocess.run(

@@ -30,7 +30,7 @@ PARITY_TOL_MM = 1.0
 
 def _isolated(func: str, x64: bool = False, timeout: int = 1200) -> dict:
     """Run `func` of this file in a fresh interpreter (own JAX flags); its JSON output."""
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="1" if x64 else "0")
     proc = subprocess.run(

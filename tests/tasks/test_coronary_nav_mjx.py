@@ -21,7 +21,7 @@ CASES = "shape:curved,ybif"
 
 
 def _isolated(func: str, timeout: int = 900) -> dict:
-    from coronarybench.sim.mjx_sim import cpu_backend_env
+    from coronarybench.sim.mjx_xla import cpu_backend_env
 
     env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
     proc = subprocess.run(
