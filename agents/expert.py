@@ -27,6 +27,7 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -89,6 +90,9 @@ class ExpertAgent:
         pull_mm: float = 10.0,
         max_back_steps: int = 5,
         align_steps: int = 4,
+        response_window: int = 6,
+        response_min_rad: float = 1.0,
+        response_flip: float = 0.2,
     ) -> None:
         self.lookahead_mm = lookahead_mm
         self.off_path_mm = off_path_mm
@@ -109,6 +113,9 @@ class ExpertAgent:
         self.pull_mm = pull_mm
         self.max_back_steps = max_back_steps
         self.align_steps = align_steps
+        self.response_window = response_window
+        self.response_min_rad = response_min_rad
+        self.response_flip = response_flip
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -124,6 +131,13 @@ class ExpertAgent:
         self._slack_ref = np.inf
         self._roll_dir = 0.0
         self._creep = 0  # consecutive steps held in place to roll
+        # Roll response: +1 while the J-tip turns the way the proximal roll is commanded, -1
+        # where it turns the other way (measured on synthetic test/2: 7.8 rad of proximal roll
+        # turned the tip -7.1 rad; shape:curved +5.3, shape:helix +2.7).
+        self._response = float(np.sign(self.roll_sign) or 1.0)
+        self._last_roll = 0.0
+        self._bend_prev: np.ndarray | None = None
+        self._roll_log: deque[tuple[float, float]] = deque(maxlen=self.response_window)
         self.mode = ""  # what the controller is doing (for traces)
 
     def _roll_error(
@@ -146,13 +160,42 @@ class ExpertAgent:
         angle = np.arctan2(np.cross(bend, want_perp) @ shaft, bend @ want_perp)
         return float(angle), float(np.linalg.norm(want_perp) / dist)
 
+    def _update_response(self, info: dict[str, Any]) -> None:
+        """Re-estimate the sign of the tip's roll response from the last rolling steps.
+
+        How far the bend turned about the shaft since the last step is compared with the
+        proximal roll commanded over the last `response_window` rolling steps; once the
+        commanded roll adds up to `response_min_rad`, a mean response below -`response_flip`
+        (or above +`response_flip`) sets the sign. A fixed sign spins a reversed tip away from
+        the branch for the whole episode.
+        """
+        wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
+        shaft = tip - point_back(wire, 6.0)
+        shaft /= max(np.linalg.norm(shaft), 1e-9)
+        d = np.asarray(info["tip_direction"])
+        bend = d - shaft * (d @ shaft)
+        prev, self._bend_prev = self._bend_prev, bend
+        if prev is None or np.linalg.norm(bend) < 1e-3 or abs(self._last_roll) <= 0.3:
+            return
+        prev = prev - shaft * (prev @ shaft)  # both about the current shaft: no fixed frame
+        turned = float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
+        cmd = self._last_roll * ROLL_PER_STEP
+        self._roll_log.append((turned * np.sign(cmd), abs(cmd)))
+        total = sum(c for _, c in self._roll_log)
+        if total >= self.response_min_rad:
+            ratio = sum(t for t, _ in self._roll_log) / total
+            if abs(ratio) > self.response_flip and np.sign(ratio) != self._response:
+                self._response, self._roll_dir = float(np.sign(ratio)), 0.0
+                self._roll_log.clear()
+
     def _roll(self, angle: float) -> float:
         """Roll command toward `angle` (+ the retry offset), holding its direction near +-pi."""
         err = float(np.angle(np.exp(1j * (angle + self._bias))))
         if abs(err) > 2.5 and self._roll_dir != 0.0:
             err = self._roll_dir * abs(err)  # either way is as far: keep turning the same way
         self._roll_dir = float(np.sign(err))
-        return float(np.clip(self.roll_sign * self.roll_gain * err / ROLL_PER_STEP, -1, 1))
+        gain = self._response * self.roll_gain
+        return float(np.clip(gain * err / ROLL_PER_STEP, -1, 1))
 
     def _fail(self, s: float) -> None:
         """A failed try: pull back `pull_mm` along the path, then roll in place, then re-approach
@@ -165,6 +208,12 @@ class ExpertAgent:
         self._bias = self.retry_roll * k * (1 if self._retries % 2 else -1)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        self._update_response(info)
+        action = self._act(info)
+        self._last_roll = float(action[1])
+        return action
+
+    def _act(self, info: dict[str, Any]) -> np.ndarray:
         path = np.asarray(info["planned_path"])
         tip = np.asarray(info["tip"])
         rem = float(info["remaining_path_mm"])

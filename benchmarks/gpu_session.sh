@@ -2,11 +2,14 @@
 # The GPU runs behind benchmarks.md's MJX and agent tables, one lent-GPU call each:
 #
 #   bash benchmarks/gpu_session.sh sim      # issue 4: 1e6-step stability, 16,384 / 1,024 / 256 envs
+#                                           # (STAB_S: counting budget, STAB_T: its timeout,
+#                                           # NO16K=1: no 16,384-env row)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #
 # EXPERT=N also runs the scripted expert on the issue-6 evaluation episodes on N of the host's
-# CPU cores (JAX off the GPU) beside the GPU work, into $OUT/res.
+# CPU cores (JAX off the GPU) beside the GPU work, into $OUT/res; EXPERT_ARGS adds run options
+# (e.g. "--cases 8 --set sim_insertion_kv=6e4").
 #
 # Output goes to $OUT (default ./gpu_out): gpu.log plus the results JSON files. Each command has
 # its own timeout and prints rows as they finish, so a call cut off at its limit still reports.
@@ -25,16 +28,16 @@ PY="python3 -P"
 EVAL="--dataset synthetic --split test --targets 3 --trials 2"
 if [ -n "${EXPERT:-}" ]; then
   (JAX_PLATFORMS=cpu timeout ${EXPERT_S:-560} $PY -m coronarybench.cli run --agent expert $EVAL \
-     --workers "$EXPERT" --out "$OUT/res" --quiet > "$OUT/expert.log" 2>&1;
+     --workers "$EXPERT" --out "$OUT/res" --quiet ${EXPERT_ARGS:-} > "$OUT/expert.log" 2>&1;
    echo "expert rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/expert.log") &
 fi
 case "${1:-}" in
 sim)
   TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu"
   # the 100 training cases; stops counting after 240 s of chunks (the table says how many ran)
-  step 440 $PY benchmarks/mjx_stability.py --batch 4096 --chunk 10 --schedule control \
+  step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch 4096 --chunk 10 --schedule control \
     --total 1e6 --max-wall ${STAB_S:-240} --json "$OUT/stability.json"
-  step 110 $TP --batch 16384
+  [ -z "${NO16K:-}" ] && step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;
 agents)

@@ -118,3 +118,24 @@ def test_expert_off_path_only_when_remaining_grows():
         back = _info(x, 4.0, (0.0, 1.0, 0.0))
         speeds.append(agent.act(np.zeros(1), back)[0])
     assert speeds[:2] == [-1.0, -1.0] and speeds[-1] >= 0.0
+
+
+def _steer(agent, response: float, steps: int = 16) -> list[float]:
+    """Close the loop on a J-tip that turns `response` x the commanded proximal roll (held at
+    x = 9 before the turn to +y); returns the bend's angle from +y after each step."""
+    phi, out = np.pi - 0.3, []  # bent nearly away from the branch
+    for _ in range(steps):
+        bend = (0.0, np.cos(phi), np.sin(phi))
+        action = agent.act(np.zeros(1), _info(9.0, 6.0, bend))
+        phi += response * float(action[1]) * np.pi / 7.5
+        out.append(abs(float(np.angle(np.exp(1j * phi)))))
+    return out
+
+
+def test_expert_adapts_to_a_reversed_roll_response():
+    """In some bends the J-tip turns against the proximal roll (synthetic test/2): the expert
+    measures the response and reverses its roll; with the sign fixed it spins away."""
+    # (After a few steps without progress the watchdog's retry offset moves the aim: min.)
+    assert min(_steer(make_agent("expert"), 1.0)) < 0.2
+    assert min(_steer(make_agent("expert"), -1.0)) < 0.2
+    assert min(_steer(make_agent("expert", response_flip=np.inf), -1.0)) > 1.5

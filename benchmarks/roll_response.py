@@ -1,0 +1,86 @@
+"""How the J-tip turns when the wire is rolled at its proximal end (torque response).
+
+    .venv/bin/python benchmarks/roll_response.py --dataset synthetic --split test --cases 0,1,2
+    .venv/bin/python benchmarks/roll_response.py --dataset shape:curved --cases 0
+
+Per case (static walls, no initial roll, target 0's episode): insert at full speed for
+`--insert` control steps, then roll at full speed (+pi rad/s) for `--steps` steps with the
+insertion held. The tip's roll is the bend of the tip direction about the shaft (the chord
+6 mm back), summed step by step about the current shaft (no fixed frame). Ratio = tip roll /
+proximal roll: 1 is one-to-one, a negative ratio means the J-tip turned the other way.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import mujoco
+import numpy as np
+
+from coronarybench.agents.expert import point_back
+from coronarybench.cli.run import _overrides
+from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+
+def _bend(info: dict) -> tuple[np.ndarray, np.ndarray]:
+    wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
+    shaft = tip - point_back(wire, 6.0)
+    shaft /= max(np.linalg.norm(shaft), 1e-9)
+    d = np.asarray(info["tip_direction"])
+    return d - shaft * (d @ shaft), shaft
+
+
+def roll_response(env: CoronaryNavEnv, case: int, insert: int, steps: int) -> dict[str, float]:
+    """Proximal and tip roll (rad) over `steps` full-speed roll steps after `insert` pushes."""
+    _, info = env.reset(seed=0, options={"case": case, "target": 0})
+    sim = env._nav.sim  # noqa: SLF001 (a benchmark reads the simulator's hinge)
+    adr = sim.model.jnt_qposadr[mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
+    for _ in range(insert):
+        _, _, term, trunc, info = env.step(np.array([1.0, 0.0]))
+    q0, tip_roll, (prev, _) = float(sim.data.qpos[adr]), 0.0, _bend(info)
+    for _ in range(steps):
+        _, _, term, trunc, info = env.step(np.array([0.0, 1.0]))
+        bend, shaft = _bend(info)
+        prev = prev - shaft * (prev @ shaft)
+        tip_roll += float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
+        prev = bend
+    proximal = float(sim.data.qpos[adr]) - q0
+    return {"proximal": proximal, "tip": tip_roll, "ratio": tip_roll / proximal}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--dataset", default="synthetic")
+    ap.add_argument("--split", default="test")
+    ap.add_argument("--cases", default="0,1,2", help="comma-separated case indices")
+    ap.add_argument("--insert", type=int, default=15, help="full-speed insertion steps first")
+    ap.add_argument("--steps", type=int, default=20, help="full-speed roll steps")
+    ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
+    args = ap.parse_args()
+    env = CoronaryNavEnv(
+        dataset=args.dataset,
+        split=args.split,
+        **{
+            "motion": "static",
+            "random_initial_rotation": False,
+            **_overrides(tuple(args.settings)),
+        },
+    )
+    print(
+        f"Command: python benchmarks/roll_response.py --dataset {args.dataset} "
+        f"--split {args.split} --cases {args.cases} --insert {args.insert} --steps {args.steps}"
+        + "".join(f" --set {s}" for s in args.settings)
+    )
+    print("| case | proximal roll (rad) | tip roll (rad) | ratio |")
+    print("|---|---:|---:|---:|")
+    for c in (int(x) for x in args.cases.split(",")):
+        r = roll_response(env, c, args.insert, args.steps)
+        print(
+            f"| {env.cases.names[c]} | {r['proximal']:+.2f} | {r['tip']:+.2f} "
+            f"| {r['ratio']:+.2f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
