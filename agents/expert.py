@@ -22,7 +22,10 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
 - NOT handled: the insertion drive is a velocity servo (stall load ~0.5 N x speed command), so
   the wire stalls in tight bends (test/1 s ~ 50-55 mm); pushing at full speed there when it
   stalled made the tip pierce a 0.6 mm lumen (test/0 target 0), so it is not done;
-- roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction.
+- roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction;
+- the J-tip turning against the proximal roll in curved vessels (whip; synthetic test/2 turned
+  -0.45 x the hub's roll at 1.5 N, benchmarks/roll_response.py): the response's sign is
+  measured over the last rolling steps and the roll reversed when it is negative.
 """
 
 from __future__ import annotations

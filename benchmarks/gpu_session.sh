@@ -9,7 +9,9 @@
 #
 # EXPERT=N also runs the scripted expert on the issue-6 evaluation episodes on N of the host's
 # CPU cores (JAX off the GPU) beside the GPU work, into $OUT/res; EXPERT_ARGS adds run options
-# (e.g. "--cases 8 --set sim_insertion_kv=6e4").
+# (e.g. "--cases 8 --set sim_insertion_kv=6e4"). Not with `sim`: XLA compiles GPU programs on
+# the host's CPU, and with 13 expert workers beside it the stability chunk took 305 s to
+# compile (session 6).
 #
 # Output goes to $OUT (default ./gpu_out): gpu.log plus the results JSON files. Each command has
 # its own timeout and prints rows as they finish, so a call cut off at its limit still reports.
