@@ -67,6 +67,16 @@ def point_back(wire: np.ndarray, back_mm: float) -> np.ndarray:
     return np.stack([np.interp(back_mm, cum, rev[:, k]) for k in range(3)])
 
 
+def shaft_and_bend(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """(unit shaft direction: the chord from 6 mm back to the tip, the tip direction's part
+    perpendicular to it: the J-tip's bend) from the env's privileged info."""
+    wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
+    shaft = tip - point_back(wire, 6.0)
+    shaft /= max(np.linalg.norm(shaft), 1e-9)
+    d = np.asarray(info["tip_direction"])
+    return shaft, d - shaft * (d @ shaft)
+
+
 class ExpertAgent:
     """Centerline-following controller (privileged; the reference for success rates)."""
 
@@ -135,8 +145,8 @@ class ExpertAgent:
         self._roll_dir = 0.0
         self._creep = 0  # consecutive steps held in place to roll
         # Roll response: +1 while the J-tip turns the way the proximal roll is commanded, -1
-        # where it turns the other way (measured on synthetic test/2: 7.8 rad of proximal roll
-        # turned the tip -7.1 rad; shape:curved +5.3, shape:helix +2.7).
+        # where it turns the other way (benchmarks/roll_response.py: synthetic test/2 at 1.5 N,
+        # +7.97 rad of proximal roll turned the tip -3.56 rad; shape:curved +5.40 of +7.97).
         self._response = float(np.sign(self.roll_sign) or 1.0)
         self._last_roll = 0.0
         self._bend_prev: np.ndarray | None = None
@@ -144,14 +154,15 @@ class ExpertAgent:
         self.mode = ""  # what the controller is doing (for traces)
 
     def _roll_error(
-        self, info: dict[str, Any], goal: np.ndarray, tangent: np.ndarray
+        self,
+        tip: np.ndarray,
+        shaft: np.ndarray,
+        bend: np.ndarray,
+        goal: np.ndarray,
+        tangent: np.ndarray,
     ) -> tuple[float, float]:
         """Signed roll (rad) that turns the J-tip's bend toward `goal`; and how far the path
         bends relative to the shaft (0: straight ahead, so no steering is needed)."""
-        wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
-        shaft = tip - point_back(wire, 6.0)
-        shaft /= max(np.linalg.norm(shaft), 1e-9)
-        bend = np.asarray(info["tip_direction"]) - shaft * (info["tip_direction"] @ shaft)
         want = goal - tip
         # Blend in the path's own direction there: in a wide lumen with the tip off the axis,
         # goal - tip alone points across the vessel rather than into the branch.
@@ -163,7 +174,7 @@ class ExpertAgent:
         angle = np.arctan2(np.cross(bend, want_perp) @ shaft, bend @ want_perp)
         return float(angle), float(np.linalg.norm(want_perp) / dist)
 
-    def _update_response(self, info: dict[str, Any]) -> None:
+    def _update_response(self, shaft: np.ndarray, bend: np.ndarray) -> None:
         """Re-estimate the sign of the tip's roll response from the last rolling steps.
 
         How far the bend turned about the shaft since the last step is compared with the
@@ -172,11 +183,6 @@ class ExpertAgent:
         (or above +`response_flip`) sets the sign. A fixed sign spins a reversed tip away from
         the branch for the whole episode.
         """
-        wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
-        shaft = tip - point_back(wire, 6.0)
-        shaft /= max(np.linalg.norm(shaft), 1e-9)
-        d = np.asarray(info["tip_direction"])
-        bend = d - shaft * (d @ shaft)
         prev, self._bend_prev = self._bend_prev, bend
         if prev is None or np.linalg.norm(bend) < 1e-3 or abs(self._last_roll) <= 0.3:
             return
@@ -211,12 +217,13 @@ class ExpertAgent:
         self._bias = self.retry_roll * k * (1 if self._retries % 2 else -1)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        self._update_response(info)
-        action = self._act(info)
+        shaft, bend = shaft_and_bend(info)
+        self._update_response(shaft, bend)
+        action = self._act(info, shaft, bend)
         self._last_roll = float(action[1])
         return action
 
-    def _act(self, info: dict[str, Any]) -> np.ndarray:
+    def _act(self, info: dict[str, Any], shaft: np.ndarray, bend: np.ndarray) -> np.ndarray:
         path = np.asarray(info["planned_path"])
         tip = np.asarray(info["tip"])
         rem = float(info["remaining_path_mm"])
@@ -227,7 +234,7 @@ class ExpertAgent:
             path, s + self.lookahead_mm - 1.0
         )
         tangent /= max(np.linalg.norm(tangent), 1e-9)
-        angle, turn = self._roll_error(info, goal, tangent)
+        angle, turn = self._roll_error(tip, shaft, bend, goal, tangent)
         steer = turn > 0.12
         roll = self._roll(angle) if steer else 0.0
         err = abs(np.angle(np.exp(1j * (angle + self._bias))))

@@ -8,26 +8,43 @@ Per case (static walls, no initial roll, target 0's episode): insert at full spe
 insertion held. The tip's roll is the bend of the tip direction about the shaft (the chord
 6 mm back), summed step by step about the current shaft (no fixed frame). Ratio = tip roll /
 proximal roll: 1 is one-to-one, a negative ratio means the J-tip turned the other way.
+
+`--joints universal` is a what-if: every ball joint of the wire becomes two hinges (bending
+only, no twist), patched into the scene builder for this process, to tell the joints' torsional
+compliance apart from the wire's whip in the vessel (CPU MuJoCo only; not a supported model).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 
 import mujoco
 import numpy as np
 
-from coronarybench.agents.expert import point_back
+import coronarybench.sim.scene as scene
+from coronarybench.agents.expert import shaft_and_bend
 from coronarybench.cli.run import _overrides
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
 
-def _bend(info: dict) -> tuple[np.ndarray, np.ndarray]:
-    wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
-    shaft = tip - point_back(wire, 6.0)
-    shaft /= max(np.linalg.norm(shaft), 1e-9)
-    d = np.asarray(info["tip_direction"])
-    return d - shaft * (d @ shaft), shaft
+def use_universal_joints() -> None:
+    """Patch the scene builder: each wire ball joint -> hinges about x and y (same k, damping)."""
+    ball = re.compile(r'<joint name="(bend\d+)" type="ball" (.*)/>')
+    build = scene._wire_bodies  # noqa: SLF001 (a what-if of this benchmark only)
+
+    def patched(*args, **kwargs) -> list[str]:
+        out = []
+        for line in build(*args, **kwargs):
+            m = ball.fullmatch(line)
+            out += (
+                [f'<joint name="{m[1]}{a}" type="hinge" axis="{ax}" {m[2]}/>'
+                 for a, ax in (("x", "1 0 0"), ("y", "0 1 0"))]
+                if m else [line]
+            )  # fmt: skip
+        return out
+
+    scene._wire_bodies = patched  # noqa: SLF001
 
 
 def roll_response(env: CoronaryNavEnv, case: int, insert: int, steps: int) -> dict[str, float]:
@@ -36,11 +53,11 @@ def roll_response(env: CoronaryNavEnv, case: int, insert: int, steps: int) -> di
     sim = env._nav.sim  # noqa: SLF001 (a benchmark reads the simulator's hinge)
     adr = sim.model.jnt_qposadr[mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
     for _ in range(insert):
-        _, _, term, trunc, info = env.step(np.array([1.0, 0.0]))
-    q0, tip_roll, (prev, _) = float(sim.data.qpos[adr]), 0.0, _bend(info)
+        info = env.step(np.array([1.0, 0.0]))[4]
+    q0, tip_roll, (_, prev) = float(sim.data.qpos[adr]), 0.0, shaft_and_bend(info)
     for _ in range(steps):
-        _, _, term, trunc, info = env.step(np.array([0.0, 1.0]))
-        bend, shaft = _bend(info)
+        info = env.step(np.array([0.0, 1.0]))[4]
+        shaft, bend = shaft_and_bend(info)
         prev = prev - shaft * (prev @ shaft)
         tip_roll += float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
         prev = bend
@@ -56,7 +73,10 @@ def main() -> None:
     ap.add_argument("--insert", type=int, default=15, help="full-speed insertion steps first")
     ap.add_argument("--steps", type=int, default=20, help="full-speed roll steps")
     ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
+    ap.add_argument("--joints", choices=["ball", "universal"], default="ball")
     args = ap.parse_args()
+    if args.joints == "universal":
+        use_universal_joints()
     env = CoronaryNavEnv(
         dataset=args.dataset,
         split=args.split,
@@ -70,6 +90,7 @@ def main() -> None:
         f"Command: python benchmarks/roll_response.py --dataset {args.dataset} "
         f"--split {args.split} --cases {args.cases} --insert {args.insert} --steps {args.steps}"
         + "".join(f" --set {s}" for s in args.settings)
+        + (" --joints universal" if args.joints == "universal" else "")
     )
     print("| case | proximal roll (rad) | tip roll (rad) | ratio |")
     print("|---|---:|---:|---:|")

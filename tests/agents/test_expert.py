@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coronarybench.agents import Agent, agent_names, make_agent
-from coronarybench.agents.expert import point_at, project_on_polyline
+from coronarybench.agents.expert import ROLL_PER_STEP, point_at, project_on_polyline
 from coronarybench.errors import InputError
 from coronarybench.eval.protocol import run_episode
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
@@ -127,7 +127,7 @@ def _steer(agent, response: float, steps: int = 16) -> list[float]:
     for _ in range(steps):
         bend = (0.0, np.cos(phi), np.sin(phi))
         action = agent.act(np.zeros(1), _info(9.0, 6.0, bend))
-        phi += response * float(action[1]) * np.pi / 7.5
+        phi += response * float(action[1]) * ROLL_PER_STEP
         out.append(abs(float(np.angle(np.exp(1j * phi)))))
     return out
 
