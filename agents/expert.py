@@ -19,9 +19,12 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
 - prolapse: with the tip held in a narrow branch, insertion went into a growing loop of slack in
   the wide proximal vessel until the shaft's wall load passed the 2 N error limit; slack over
   `slack_mm` counts as a failed try;
-- NOT handled: the insertion drive is a velocity servo (stall load ~0.5 N x speed command), so
-  the wire stalls in tight bends (test/1 s ~ 50-55 mm); pushing at full speed there when it
-  stalled made the tip pierce a 0.6 mm lumen (test/0 target 0), so it is not done;
+- stalls in proximal bends: with a two-section wire the full shaft stiffness began 30 mm behind
+  the tip, and pushing it into an R = 5 mm bend takes EI k^2 / 2 = 1.4 N, more than the 0.5 N
+  velocity servo (synthetic test/19 and test/13 stalled at 49 mm of insertion). The shipped
+  wires now taper (GuidewireSpec.taper_length_mm); the drive is still a velocity servo (stall
+  load ~0.5 N x speed command), and pushing at full speed into a stall made the tip pierce a
+  0.6 mm lumen (test/0 target 0), so it is not done;
 - roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction;
 - the J-tip turning against the proximal roll in curved vessels (whip; synthetic test/2 turned
   -0.45 x the hub's roll at 1.5 N, benchmarks/roll_response.py): the response's sign is
@@ -277,6 +280,10 @@ class ExpertAgent:
                 return np.array([0.0, roll], dtype=np.float32)
             self._phase, self._phase_steps = "slow", 0
             self._best, self._since_best, self._rem_min = np.inf, 0, np.inf
+            # Slack counts from this try's start: the wire rides the outer wall of every bend
+            # behind the tip, so insertion - s grows with depth without any buckling (with
+            # the tapered wire a global reference failed every try after the first one).
+            self._slack_ref = np.inf
         if self._phase == "slow" and s > self._retry_s + 3.0:
             self._phase = "adv"
         # Advance: where the path ahead turns sharply (a branch take-off, a tight bend), slow

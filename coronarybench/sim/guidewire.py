@@ -38,6 +38,10 @@ class GuidewireSpec:
     shaft_ei_nm2: float = 1.0e-4  # bending stiffness EI of the shaft, N·m²
     tip_ei_nm2: float = 2.0e-7  # EI of the soft distal tip section, N·m²
     tip_length_mm: float = 30.0  # length of the soft tip section (from the distal end)
+    # Tapered core between tip and shaft: EI grows log-linearly from tip to shaft EI over this
+    # length (0: a step). A step put the full shaft stiffness 30 mm behind the tip, and pushing
+    # it into a proximal bend takes EI κ²/2 (1.4 N at R = 5 mm): the drive stalled there.
+    taper_length_mm: float = 0.0
     j_angle_deg: float = 30.0  # pre-shaped J-tip: total bend angle ...
     j_length_mm: float = 3.0  # ... spread over this distal length
     friction: float = 0.05  # wire-wall sliding friction coefficient (coated wire on intima)
@@ -49,7 +53,7 @@ class GuidewireSpec:
         for key in positive:
             if not getattr(self, key) > 0.0:
                 raise InputError(self.name, f"guidewire field {key} must be positive")
-        for key in ("tip_length_mm", "j_length_mm", "friction"):
+        for key in ("tip_length_mm", "taper_length_mm", "j_length_mm", "friction"):
             if getattr(self, key) < 0.0:
                 raise InputError(self.name, f"guidewire field {key} must not be negative")
 
@@ -150,10 +154,33 @@ def segment_lengths(
     return np.asarray(out[::-1])
 
 
-def _section_compliance(x0: np.ndarray, x1: np.ndarray, tip_from: float, ei_shaft, ei_tip):
-    """∫ dx / EI(x) over [x0, x1] (arclength from the proximal end), two-section wire."""
-    tip_part = np.clip(x1, tip_from, None) - np.clip(x0, tip_from, None)
-    return (x1 - x0 - tip_part) / ei_shaft + tip_part / ei_tip
+def ei_profile(spec: GuidewireSpec, u: np.ndarray) -> np.ndarray:
+    """EI (N·m²) at distance u (mm) from the distal end: tip, log-linear taper, shaft."""
+    u = np.asarray(u, dtype=np.float64)
+    a, t = spec.tip_length_mm, spec.taper_length_mm
+    frac = np.clip((u - a) / t, 0.0, 1.0) if t > 0.0 else (u > a).astype(np.float64)
+    return spec.tip_ei_nm2 * (spec.shaft_ei_nm2 / spec.tip_ei_nm2) ** frac
+
+
+def _compliance_from_tip(spec: GuidewireSpec, u: np.ndarray) -> np.ndarray:
+    """∫_0^u du' / EI(u') in model units (mm / (g·mm³/s²)), u measured from the distal end."""
+    u = np.asarray(u, dtype=np.float64)
+    ei_t, ei_s = spec.tip_ei_nm2 * EI_SI_TO_MODEL, spec.shaft_ei_nm2 * EI_SI_TO_MODEL
+    a, t = spec.tip_length_mm, spec.taper_length_mm
+    out = np.minimum(u, a) / ei_t
+    if t > 0.0:
+        # EI = ei_t e^{g v} on the taper (v = u - a in [0, t], g = ln(ei_s / ei_t) / t).
+        g = math.log(ei_s / ei_t) / t
+        v = np.clip(u - a, 0.0, t)
+        out = out + (v if g == 0.0 else (1.0 - np.exp(-g * v)) / g) / ei_t
+    return out + np.clip(u - a - t, 0.0, None) / ei_s
+
+
+def _section_compliance(spec: GuidewireSpec, total: float, x0, x1):
+    """∫ dx / EI(x) over [x0, x1] (arclength from the proximal end of a `total` mm wire)."""
+    return _compliance_from_tip(spec, total - np.asarray(x0)) - _compliance_from_tip(
+        spec, total - np.asarray(x1)
+    )
 
 
 def discretize(
@@ -177,14 +204,11 @@ def discretize(
     if seg is None:
         seg = segment_lengths(total_mm, min_mm, max_mm, growth)
     total = float(seg.sum())
-    ei_shaft = spec.shaft_ei_nm2 * EI_SI_TO_MODEL
-    ei_tip = spec.tip_ei_nm2 * EI_SI_TO_MODEL
-    tip_from = total - spec.tip_length_mm
     edges = np.concatenate([[0.0], np.cumsum(seg)])
-    ei_seg = seg / _section_compliance(edges[:-1], edges[1:], tip_from, ei_shaft, ei_tip)
+    ei_seg = seg / _section_compliance(spec, total, edges[:-1], edges[1:])
     mids = 0.5 * (edges[:-1] + edges[1:])
-    joint_k = 1.0 / _section_compliance(mids[:-1], mids[1:], tip_from, ei_shaft, ei_tip)
-    base_k = 1.0 / float(_section_compliance(0.0, mids[0], tip_from, ei_shaft, ei_tip))
+    joint_k = 1.0 / _section_compliance(spec, total, mids[:-1], mids[1:])
+    base_k = 1.0 / float(_section_compliance(spec, total, 0.0, mids[0]))
     # J-tip: the part of each joint's interval [mid_{j-1}, mid_j] inside the distal J zone.
     j_from = total - spec.j_length_mm
     share = np.clip(mids[1:], j_from, None) - np.clip(mids[:-1], j_from, None)
@@ -215,8 +239,19 @@ def cantilever_deflection(chain: WireChain, force: float) -> float:
 
 
 def beam_deflection(spec: GuidewireSpec, total_mm: float, force: float) -> float:
-    """Euler-Bernoulli tip deflection ∫ F (L - x)² / EI(x) dx of the two-section cantilever."""
-    ei_s, ei_t = spec.shaft_ei_nm2 * EI_SI_TO_MODEL, spec.tip_ei_nm2 * EI_SI_TO_MODEL
-    a = min(spec.tip_length_mm, total_mm)  # tip section: the distal `a` mm
-    # ∫_0^a u² du / EI_tip + ∫_a^L u² du / EI_shaft with u = L - x.
-    return force * (a**3 / (3.0 * ei_t) + (total_mm**3 - a**3) / (3.0 * ei_s))
+    """Euler-Bernoulli tip deflection ∫ F (L - x)² / EI(x) dx of the cantilever.
+
+    u = L - x runs from the tip. The integrand is smooth within each section (tip, taper,
+    shaft), so Simpson's rule on each section's own grid is exact to ~1e-9 relative.
+    """
+    a = min(spec.tip_length_mm, total_mm)
+    knots = sorted({0.0, a, min(a + spec.taper_length_mm, total_mm), total_mm})
+    out = 0.0
+    for lo, hi in zip(knots[:-1], knots[1:], strict=False):
+        u = np.linspace(lo, hi, 2001)
+        # sample EI just inside the section so a step's value belongs to its own side
+        inside = np.clip(u, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+        g = u**2 / (ei_profile(spec, inside) * EI_SI_TO_MODEL)
+        h = (hi - lo) / (len(u) - 1)
+        out += h / 3.0 * (g[0] + g[-1] + 4.0 * g[1:-1:2].sum() + 2.0 * g[2:-1:2].sum())
+    return float(force * out)

@@ -15,6 +15,7 @@ from coronarybench.sim.guidewire import (
     beam_deflection,
     cantilever_deflection,
     discretize,
+    ei_profile,
     load_guidewire,
     segment_lengths,
 )
@@ -94,13 +95,48 @@ def test_cantilever_recovers_spec_ei(section):
     assert delta == pytest.approx(cantilever_deflection(chain, force), rel=0.01)
 
 
-def test_default_wire_matches_stepped_beam_theory():
-    """The scene's own discretisation (coarse shaft, fine tip) against the two-section beam."""
+def test_default_wire_matches_tapered_beam_theory():
+    """The scene's own discretisation (coarse shaft, fine tip) against the beam with the
+    stiff wire's tip, tapered core and shaft (20 + 50 mm: the taper runs past 60 mm)."""
     w = dataclasses.replace(load_guidewire("stiff"), j_angle_deg=0.0)
     chain = discretize(w, total_mm=60.0)
     force = 0.005 * 60.0 / cantilever_deflection(chain, 1.0)  # deflection ≈ 0.5 % of L
     delta = _simulated_tip_deflection(chain, force, steps=8000)
     assert delta == pytest.approx(beam_deflection(w, 60.0, force), rel=0.10)
+
+
+def test_tapered_core_profile_and_chain():
+    """EI: tip value over the tip, log-linear (geometric mean halfway) over the taper, shaft
+    beyond; the chain's segment EI integrates that profile (series compliance per segment)."""
+    w = load_guidewire("workhorse")
+    a, t = w.tip_length_mm, w.taper_length_mm
+    assert t > 0.0
+    ei = ei_profile(w, np.array([0.0, a - 1.0, a + 0.5 * t, a + t + 1.0]))
+    mid = math.sqrt(w.tip_ei_nm2 * w.shaft_ei_nm2)
+    assert ei == pytest.approx([w.tip_ei_nm2, w.tip_ei_nm2, mid, w.shaft_ei_nm2], rel=1e-9)
+    lengths = np.full(36, 5.0)
+    chain = discretize(w, lengths=lengths)
+    u = np.linspace(0.0, 180.0, 360_001)  # distance from the tip
+    inv = 1.0 / (ei_profile(w, u) * EI_SI_TO_MODEL)
+    for i in (0, 10, 20, 30, 35):  # segment i spans u in [180 - 5 (i + 1), 180 - 5 i]
+        m = (u >= 180.0 - 5.0 * (i + 1)) & (u <= 180.0 - 5.0 * i)
+        assert chain.ei[i] == pytest.approx(5.0 / np.trapezoid(inv[m], u[m]), rel=1e-4)
+    # taper 0 is the two-section step wire
+    step = discretize(dataclasses.replace(w, taper_length_mm=0.0), lengths=lengths)
+    assert step.ei[-1] == pytest.approx(w.tip_ei_nm2 * EI_SI_TO_MODEL)
+    assert step.ei[-8] == pytest.approx(w.shaft_ei_nm2 * EI_SI_TO_MODEL)
+    assert np.all(chain.ei <= step.ei * (1 + 1e-12))
+
+
+def test_tapered_beam_deflection_matches_closed_form_step():
+    w = dataclasses.replace(load_guidewire("workhorse"), taper_length_mm=0.0)
+    a, L = w.tip_length_mm, 80.0
+    ei_t, ei_s = w.tip_ei_nm2 * EI_SI_TO_MODEL, w.shaft_ei_nm2 * EI_SI_TO_MODEL
+    closed = a**3 / (3.0 * ei_t) + (L**3 - a**3) / (3.0 * ei_s)
+    assert beam_deflection(w, L, 1.0) == pytest.approx(closed, rel=1e-9)
+    all_tip = L**3 / (3.0 * ei_t)
+    tapered = dataclasses.replace(w, taper_length_mm=40.0)
+    assert closed < beam_deflection(tapered, L, 1.0) < all_tip
 
 
 def test_j_tip_rest_shape_angle():

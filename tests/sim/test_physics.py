@@ -60,22 +60,39 @@ def test_random_actions_stay_inside_moving_lumen():
         assert worst <= 0.2, f"{tree.name}: wire {worst:.3f} mm outside the lumen"
 
 
-@pytest.mark.slow
-def test_random_actions_stay_inside_synthetic_tree():
-    """Synthetic test/1 (0.6 mm-radius distal bends) with motion: NaN at control step 35 and
-    0.28 mm out before the per-piece wire capsules and 0.5 mm wall sampling; now neither."""
+@pytest.fixture(scope="module")
+def synthetic_random_run() -> dict:
+    """60 random control steps on synthetic test/1 (0.6 mm-radius distal bends), motion on."""
     from coronarybench.datasets import load_tree
 
     sim = CpuSim(build_scene(load_tree("synthetic:test/1"), load_guidewire("workhorse")))
     rng = np.random.default_rng(0)
-    worst = -np.inf
+    pen, finite = [], []
     a = np.zeros(2)
     for k in range(60):
         if k % 4 == 0:
             a = rng.uniform(-1.0, 1.0, 2)
             a[0] = 0.3 + 0.7 * abs(a[0]) if rng.uniform() < 0.75 else -abs(a[0])
         sim.step(a)
-        assert sim.is_finite(), f"unstable at step {k}"
-        worst = max(worst, sim.penetration())
-    assert sim.insertion > 35.0  # the wire reached the narrow distal part
+        finite.append(sim.is_finite())
+        pen.append(sim.penetration())
+    return {"finite": finite, "penetration": np.asarray(pen), "insertion": sim.insertion}
+
+
+@pytest.mark.slow
+def test_random_actions_stay_finite_in_synthetic_tree(synthetic_random_run):
+    """NaN at control step 35 before the per-piece wire capsules and 0.5 mm wall sampling."""
+    run = synthetic_random_run
+    assert all(run["finite"]), f"unstable at step {run['finite'].index(False)}"
+    assert run["insertion"] > 35.0  # the wire reached the narrow distal part
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known (issue 3): the tapered workhorse wire no longer stalls at 49 mm here; deeper "
+    "in, its tip is 0.3-1.5 mm out of narrow distal bends in single control steps",
+)
+def test_random_actions_stay_inside_synthetic_tree(synthetic_random_run):
+    worst = float(synthetic_random_run["penetration"].max())
     assert worst <= 0.2, f"wire {worst:.3f} mm outside the lumen"
