@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/expert_diagnose.py --case 0 --target 3 --trial 0
     .venv/bin/python benchmarks/expert_diagnose.py --case 1 --target 2 --set sim_insertion_kv=1e4 \
         --agent-set patience=8 --every 5
+    .venv/bin/python benchmarks/expert_diagnose.py --case 19 --target 0 --taper 0  # step wire
 
 Seeds as in `coronarybench run` (protocol.trial_seed of the case name, target, trial). One line
 per step: action, tip arclength s along the planned path, tip distance to the path, lumen
@@ -14,6 +15,9 @@ planned path are listed first (their arclength), since most failures happen at o
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import tempfile
 import time
 
 import numpy as np
@@ -22,7 +26,20 @@ from coronarybench.agents import make_agent
 from coronarybench.agents.expert import project_on_polyline
 from coronarybench.cli.run import _overrides
 from coronarybench.eval.protocol import trial_seed
+from coronarybench.sim.guidewire import load_guidewire
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+
+def taper_override(taper_mm: float | None, wire: str = "workhorse") -> dict:
+    """Task-config override {"guidewire": spec file} for `wire` with another core taper
+    (a temporary JSON spec, since the task config names its wire by name or path)."""
+    if taper_mm is None:
+        return {}
+    spec = dataclasses.asdict(dataclasses.replace(load_guidewire(wire), taper_length_mm=taper_mm))
+    spec["name"] = f"{wire}-taper{taper_mm:g}"
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(spec, f)
+    return {"guidewire": f.name}
 
 
 def main() -> None:
@@ -36,8 +53,10 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=1, help="print every N-th step (and events)")
     ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
     ap.add_argument("--agent-set", dest="agent_settings", action="append", default=[])
+    ap.add_argument("--taper", type=float, default=None, help="override taper_length_mm (mm)")
     args = ap.parse_args()
-    env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **_overrides(tuple(args.settings)))
+    overrides = _overrides(tuple(args.settings)) | taper_override(args.taper)
+    env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **overrides)
     agent = make_agent("expert", **_overrides(tuple(args.agent_settings)))
     name = env.cases.names[args.case]
     seed = trial_seed(args.seed, name, args.target, args.trial)

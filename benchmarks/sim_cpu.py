@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/sim_cpu.py                       # quick: 200 control steps
     .venv/bin/python benchmarks/sim_cpu.py --steps 10000         # the issue's 10,000-step run
     .venv/bin/python benchmarks/sim_cpu.py --substeps 34,67,134  # compare timesteps
+    .venv/bin/python benchmarks/sim_cpu.py --taper 0             # the two-section (step) wire
     .venv/bin/python benchmarks/sim_cpu.py --steps 10000 --keep-going --episode 500 \
         --cases synthetic:test/0,synthetic:test/1,synthetic:test/2,synthetic:test/3
         # 10,000 control steps per case, reset every 500 (and after any NaN, counted)
@@ -16,6 +17,7 @@ control step; an unstable step (NaN / huge acceleration, MuJoCo resets) ends tha
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 
@@ -50,7 +52,7 @@ def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: i
     import mujoco
 
     actions = random_actions(np.random.default_rng(seed), steps)
-    pens, fail, n_nan = [], None, 0
+    pens, fail, n_nan, depth = [], None, 0, 0.0
     f6, peak = np.zeros(6), [0.0]
 
     def sample_force() -> None:  # every contact of the local mode is wire-wall
@@ -72,6 +74,7 @@ def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: i
             sim.reset()
             continue
         pens.append(sim.penetration())
+        depth = max(depth, sim.insertion)
         if (k + 1) % 1000 == 0:
             print(
                 f"  step {k + 1}: max pen {max(pens):.3f} mm, {time.perf_counter() - t0:.0f} s",
@@ -86,6 +89,7 @@ def run(sim: CpuSim, steps: int, seed: int, keep_going: bool = False, episode: i
         "fail": fail,
         "n_nan": n_nan,
         "max_pen": float(p.max()),
+        "max_insertion_mm": depth,
         "max_force_n": peak[0],
         "p99_pen": float(np.quantile(p, 0.99)),
         "frac_over_0.2": float(np.mean(p > 0.2)),
@@ -109,12 +113,20 @@ def _job(job: tuple) -> tuple:
         **_settings(args.set),
     )
     motion = MotionSpec.static() if args.static else MotionSpec()
-    free = build_scene(None, load_guidewire(args.wire), motion, config)  # one model, every case
+    free = build_scene(None, _wire(args), motion, config)  # one model, every case
     tree = dict(_cases([name]))[name]
     sim = CpuSim(free, case=make_case(tree, motion, config))
     r = run(sim, steps, args.seed + 1000 * chunk, args.keep_going, args.episode)
     r["pens"] = None
     return (sub, fade, config.timestep, name, chunk, r)
+
+
+def _wire(args: argparse.Namespace):
+    """The --wire spec, with --taper overriding its core taper length."""
+    wire = load_guidewire(args.wire)
+    if args.taper is not None:
+        wire = dataclasses.replace(wire, taper_length_mm=args.taper)
+    return wire
 
 
 def _settings(pairs: list[str]) -> dict:
@@ -137,6 +149,7 @@ def _merge(parts: list[dict], substeps: int) -> dict:
         "fail": min(fails) if fails else None,
         "n_nan": sum(p["n_nan"] for p in parts),
         "max_pen": max(p["max_pen"] for p in parts),
+        "max_insertion_mm": max(p["max_insertion_mm"] for p in parts),
         "max_force_n": max(p["max_force_n"] for p in parts),
         "p99_pen": max(p["p99_pen"] for p in parts),
         "frac_over_0.2": sum(p["frac_over_0.2"] * p["steps"] for p in parts) / max(n, 1),
@@ -151,6 +164,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--cases", default="straight,curved,ybif,helix,synthetic:test/0")
     ap.add_argument("--wire", default="workhorse")
+    ap.add_argument("--taper", type=float, default=None, help="override taper_length_mm (mm)")
     ap.add_argument("--substeps", default="67")
     ap.add_argument("--segment-max-mm", type=float, default=6.0)
     ap.add_argument(
@@ -191,20 +205,21 @@ def main() -> None:
     for sub, fade, dt, name, _, r in done:
         groups.setdefault((sub, fade, dt, name), []).append(r)
     config = SimConfig(segment_max_mm=args.segment_max_mm, piece_mm=args.piece_mm)
-    free = build_scene(None, load_guidewire(args.wire), MotionSpec(), config)
+    free = build_scene(None, _wire(args), MotionSpec(), config)
     m = free.model()
     print(
-        f"\nwire {args.wire}, {free.chain.n_segments} segments, nv {m.nv}, "
+        f"\nwire {args.wire} (taper {_wire(args).taper_length_mm:g} mm), "
+        f"{free.chain.n_segments} segments, nv {m.nv}, "
         f"{free.pool.n_pieces} wall pieces, motion {'off' if args.static else 'on'}, "
         f"{args.steps} control steps per case, seed {args.seed}, {args.workers} workers, "
         f"settings {_settings(args.set) or 'default'}\n"
     )
     print(
         "| substeps | dt (ms) | end fade | case | steps run | first unstable | NaN count "
-        "| max pen (mm) | p99 pen (mm) | frac > 0.2 mm | max contact force (N) "
-        "| control steps/s | physics steps/s | real-time factor |"
+        "| max pen (mm) | p99 pen (mm) | frac > 0.2 mm | max insertion (mm) "
+        "| max contact force (N) | control steps/s | physics steps/s | real-time factor |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (sub, fade, dt, name), parts in groups.items():
         r = _merge(parts, sub)
         fail = "-" if r["fail"] is None else str(r["fail"])
@@ -212,7 +227,8 @@ def main() -> None:
             f"| {sub} | {dt * 1e3:.2f} | {fade[0]:g}-{fade[1]:g} | {name} | {r['steps']} | "
             f"{fail} | "
             f"{r['n_nan']} | {r['max_pen']:.3f} | "
-            f"{r['p99_pen']:.3f} | {r['frac_over_0.2']:.3f} | {r['max_force_n']:.2f} | "
+            f"{r['p99_pen']:.3f} | {r['frac_over_0.2']:.3f} | {r['max_insertion_mm']:.1f} | "
+            f"{r['max_force_n']:.2f} | "
             f"{r['ctrl_per_s']:.1f} | "
             f"{r['phys_per_s']:.0f} | {r['rtf']:.2f} |"
         )

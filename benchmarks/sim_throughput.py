@@ -28,6 +28,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--steps", type=int, default=20, help="timed control steps per batch size")
     p.add_argument("--cpu-steps", type=int, default=30, help="CPU single-env control steps")
     p.add_argument(
+        "--warmup",
+        type=int,
+        default=0,
+        help="untimed control steps before the timed ones (MJX and CPU); right after reset the "
+        "wire is in the catheter and a step is cheaper than deeper in an episode",
+    )
+    p.add_argument(
         "--case",
         default="synthetic:train/0;synthetic:train/1;synthetic:train/2;synthetic:train/3",
         help="';'-separated case specs (env i runs case i mod C)",
@@ -83,11 +90,11 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     cpu = None
     if not args.no_cpu:
-        cpu = bench_cpu(args.case.split(";")[0], args.cpu_steps, config)
+        cpu = bench_cpu(args.case.split(";")[0], args.cpu_steps, config, warmup=args.warmup)
         print(f"cpu: {cpu['control_steps_per_s']:.1f} control steps/s", file=sys.stderr)
     for i, b in enumerate(batches):
         prof = args.profile if (args.profile and i == len(batches) - 1) else None
-        row = bench_mjx(args.case, b, args.steps, config, 0, opts, prof)
+        row = bench_mjx(args.case, b, args.steps, config, 0, opts, prof, args.warmup)
         rows.append(row)
         print(
             f"B={b}: {row['control_steps_per_s']:,.0f} control steps/s, "

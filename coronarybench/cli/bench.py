@@ -98,13 +98,17 @@ def versions() -> dict[str, str]:
     return out
 
 
-def bench_cpu(spec: str, steps: int, config, seed: int = 0) -> dict[str, Any]:
-    """One CPU MuJoCo env (CpuSim, float64) on the first case of `spec`."""
+def bench_cpu(spec: str, steps: int, config, seed: int = 0, warmup: int = 0) -> dict[str, Any]:
+    """One CPU MuJoCo env (CpuSim, float64) on the first case of `spec`; `warmup` untimed
+    control steps of the same random policy first (see bench_mjx)."""
     from coronarybench.sim import CpuSim, MotionSpec, build_scene, load_guidewire
 
     tree = trees_of(spec)[0]
     sim = CpuSim(build_scene(tree, load_guidewire("workhorse"), MotionSpec(), config))
-    actions = random_actions(np.random.default_rng(seed), steps)
+    actions = random_actions(np.random.default_rng(seed), warmup + steps)
+    for a in actions[:warmup]:
+        sim.step(a)
+    actions = actions[warmup:]
     t0 = time.perf_counter()
     unstable = 0
     for a in actions:
@@ -118,6 +122,7 @@ def bench_cpu(spec: str, steps: int, config, seed: int = 0) -> dict[str, Any]:
         "device": f"cpu ({platform.processor() or platform.machine()}, MuJoCo C, 1 thread)",
         "batch": 1,
         "steps": steps,
+        "warmup_steps": warmup,
         "compile_s": 0.0,
         "wall_s": wall,
         "control_steps_per_s": steps / wall,
@@ -134,8 +139,13 @@ def bench_mjx(
     seed: int = 0,
     sim_options: dict[str, Any] | None = None,
     profile_dir: str | None = None,
+    warmup: int = 0,
 ) -> dict[str, Any]:
-    """`batch` MJX envs over the cases of `spec`: compile time and steady-state throughput."""
+    """`batch` MJX envs over the cases of `spec`: compile time and steady-state throughput.
+
+    `warmup` untimed control steps come first: right after reset the wire is still in the
+    catheter with few contacts, and a step costs less than deeper in an episode.
+    """
     import jax
     import jax.numpy as jnp
 
@@ -150,7 +160,7 @@ def bench_mjx(
     rolls = jnp.zeros(batch, sim.dtype)
     reset = jax.jit(jax.vmap(sim.reset, in_axes=(None, 0, 0)))
     step = jax.jit(jax.vmap(sim.step, in_axes=(None, 0, 0)), donate_argnums=(1,))
-    actions = random_actions(np.random.default_rng(seed), steps)
+    actions = random_actions(np.random.default_rng(seed), 1 + warmup + steps)
     t0 = time.perf_counter()
     state = jax.block_until_ready(reset(bank, case_ids, rolls))
     reset_s = time.perf_counter() - t0
@@ -158,11 +168,13 @@ def bench_mjx(
     t0 = time.perf_counter()
     compiled = step.lower(bank, state, first).compile()
     compile_s = time.perf_counter() - t0
-    state = jax.block_until_ready(compiled(bank, state, first))  # warm-up (not timed)
+    for a in actions[: 1 + warmup]:  # the first call and `warmup` more (not timed)
+        state = compiled(bank, state, jnp.broadcast_to(jnp.asarray(a, sim.dtype), (batch, 2)))
+    state = jax.block_until_ready(state)
     if profile_dir:
         jax.profiler.start_trace(profile_dir)
     t0 = time.perf_counter()
-    for a in actions:
+    for a in actions[1 + warmup :]:
         state = compiled(bank, state, jnp.broadcast_to(jnp.asarray(a, sim.dtype), (batch, 2)))
     jax.block_until_ready(state)
     wall = time.perf_counter() - t0
@@ -177,6 +189,7 @@ def bench_mjx(
         "dtype": str(sim.dtype),
         "batch": batch,
         "steps": steps,
+        "warmup_steps": warmup,
         "cases": len(trees),
         "reset_compile_s": reset_s,
         "compile_s": compile_s,
@@ -199,6 +212,13 @@ def bench() -> None:
 @click.option("--batch", type=int, default=1024, show_default=True, help="MJX envs.")
 @click.option("--steps", type=int, default=20, show_default=True, help="Timed control steps.")
 @click.option(
+    "--warmup",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Untimed control steps first (deeper in an episode a step costs more).",
+)
+@click.option(
     "--case",
     "spec",
     default="shape:curved",
@@ -217,6 +237,7 @@ def sim(
     backend: str,
     batch: int,
     steps: int,
+    warmup: int,
     spec: str,
     seed: int,
     sim_set: tuple[str, ...],
@@ -226,17 +247,17 @@ def sim(
     as_json: bool,
 ) -> None:
     """Control and physics steps per second, compile time, device and versions."""
-    if batch < 1 or steps < 1:
-        raise InputError("bench sim", "--batch and --steps must be >= 1")
+    if batch < 1 or steps < 1 or warmup < 0:
+        raise InputError("bench sim", "--batch and --steps must be >= 1, --warmup >= 0")
     config = _sim_config(sim_set)
     if backend == "cpu":
-        out = bench_cpu(spec, steps, config, seed)
+        out = bench_cpu(spec, steps, config, seed, warmup)
     else:
         from coronarybench.sim.mjx_xla import cpu_backend_env
 
         os.environ.update(cpu_backend_env())  # before JAX starts its backend
         opts = {"schedule": schedule, "wall_every": wall_every}
-        out = bench_mjx(spec, batch, steps, config, seed, opts, profile_dir)
+        out = bench_mjx(spec, batch, steps, config, seed, opts, profile_dir, warmup)
     out.update({"case": spec, "sim_config": asdict(config), "versions": versions()})
     if as_json:
         click.echo(json.dumps(out, indent=1, default=str))
@@ -244,7 +265,7 @@ def sim(
     v = out["versions"]
     click.echo(
         f"{backend} on {out['device']}: batch {out['batch']}, {steps} control steps "
-        f"({config.substeps} substeps each), case {spec}"
+        f"({config.substeps} substeps each) after {warmup} untimed, case {spec}"
     )
     click.echo(
         f"  control steps/s {out['control_steps_per_s']:,.1f}   "

@@ -26,11 +26,20 @@ def test_bench_cpu_json(cli):
     assert doc["versions"]["mujoco"] == "3.17.0" and "jax" in doc["versions"]
     code, out, err = cli(argv)
     assert code == 0 and "control steps/s" in out and "mujoco 3.17.0" in out
+    code, out, err = cli([*argv, "--warmup", "2", "--json"])
+    assert code == 0, err
+    assert json.loads(out)["warmup_steps"] == 2 and json.loads(out)["steps"] == 2
 
 
 @pytest.mark.parametrize(
     "extra",
-    [["--batch", "0"], ["--sim", "bogus=1"], ["--sim", "substeps=x"], ["--case", "shape:nope"]],
+    [
+        ["--batch", "0"],
+        ["--warmup", "-1"],
+        ["--sim", "bogus=1"],
+        ["--sim", "substeps=x"],
+        ["--case", "shape:nope"],
+    ],
 )
 def test_bench_bad_input_exits_2(extra, cli):
     code, _, err = cli(["bench", "sim", "--backend", "cpu", "--steps", "1", *extra])
@@ -39,6 +48,7 @@ def test_bench_bad_input_exits_2(extra, cli):
 
 def test_bench_mjx_json():
     argv = ["bench", "sim", "--backend", "mjx", "--batch", "2", "--steps", "2", "--json"]
+    argv += ["--warmup", "1"]
     argv += ["--case", "shape:curved;shape:ybif"]
     argv += ["--sim", "wire_length_mm=20", "--sim", "segment_max_mm=12"]
     env = dict(os.environ)
@@ -53,6 +63,7 @@ def test_bench_mjx_json():
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads(proc.stdout[proc.stdout.index("{") :])
     assert doc["backend"] == "mjx" and doc["batch"] == 2 and doc["cases"] == 2
+    assert doc["warmup_steps"] == 1 and doc["steps"] == 2
     assert doc["device"].startswith("cpu") and doc["dtype"] == "float32"
     assert doc["compile_s"] > 0.0 and doc["control_steps_per_s"] > 0.0
     assert doc["physics_steps_per_s"] == pytest.approx(67 * doc["control_steps_per_s"])
