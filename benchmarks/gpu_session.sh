@@ -3,7 +3,9 @@
 #
 #   bash benchmarks/gpu_session.sh sim      # issue 4: 1e6-step stability, 16,384 / 1,024 / 256 envs
 #                                           # (STAB_S: counting budget, STAB_T: its timeout,
-#                                           # NO16K=1: no 16,384-env row)
+#                                           # STAB_B / STAB_C: envs / steps per chunk,
+#                                           # NO16K=1: no 16,384-env row, WARM=N: a
+#                                           # WARM_B-env row timed after N untimed steps)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #
@@ -36,9 +38,15 @@ fi
 case "${1:-}" in
 sim)
   TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu"
-  # the 100 training cases; stops counting after 240 s of chunks (the table says how many ran)
-  step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch 4096 --chunk 10 --schedule control \
-    --total 1e6 --max-wall ${STAB_S:-240} --json "$OUT/stability.json"
+  # deeper in an episode a step costs more than right after reset (session 7: two 10-step
+  # chunks over the 100 cases at 4,096 envs took > 300 s): WARM untimed steps first
+  [ -n "${WARM:-}" ] && step 240 $PY benchmarks/sim_throughput.py --steps 5 --schedule control \
+    --no-cpu --batch ${WARM_B:-1024} --warmup "$WARM" --json "$OUT/throughput_warm.json"
+  # the 100 training cases; stops counting after STAB_S s of chunks (the table says how many
+  # ran); STAB_B envs, STAB_C control steps per chunk
+  step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch ${STAB_B:-4096} \
+    --chunk ${STAB_C:-10} --schedule control --total 1e6 --max-wall ${STAB_S:-240} \
+    --json "$OUT/stability.json"
   [ -z "${NO16K:-}" ] && step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;
