@@ -4,12 +4,17 @@ position along it, the local wall piece(s) serving it, how far the point is thro
 piece's plane, and the piece's contacts with their forces.
 
     .venv/bin/python benchmarks/containment_probe.py synthetic:test/5 [--steps 400] [--over 0.3]
+    .venv/bin/python benchmarks/containment_probe.py synthetic:test/1 --steps 40 --substeps-at 39
+        # and every substep of control step 39: how the worst point got out
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import itertools
 
+import mujoco
 import numpy as np
 
 from coronarybench.datasets import load_tree
@@ -35,8 +40,6 @@ def _worst_point(sim: CpuSim) -> tuple[float, int, float, np.ndarray]:
 
 
 def _dump(sim: CpuSim, k: int, pen: float) -> None:
-    import mujoco
-
     m, data, pool = sim.model, sim.data, sim.scene.pool
     _, i, frac, p = _worst_point(sim)
     start, d = sim.segment_frames()
@@ -72,12 +75,44 @@ def _dump(sim: CpuSim, k: int, pen: float) -> None:
             )
 
 
+def _substep_line(sim: CpuSim, counter: itertools.count) -> None:
+    """One line per substep: the worst point and the planes of the pieces serving it."""
+    j = next(counter)
+    mujoco.mj_kinematics(sim.model, sim.data)  # mj_step leaves the pre-step poses in xpos
+    pen, i, frac, p = _worst_point(sim)
+    t = sim.time
+    _, n, _ = lumen_wall(
+        p[None], sim.case.centers_at(t), sim.case.radii, sim.case.tangents, sim.case.catheter_at(t)
+    )
+    pool, data = sim.scene.pool, sim.data
+    out = []
+    for q in np.flatnonzero(pool.segment == i):
+        if pool.f0[q] <= frac <= pool.f1[q]:
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, data.mocap_quat[sim._wall_mocap[q]])
+            inward = rot.reshape(3, 3)[:, 2]
+            height = (p - data.mocap_pos[sim._wall_mocap[q]]) @ inward
+            out.append(f"piece {q}: n·wall {-inward @ n[0]:+.2f}, above {height:+.3f}")
+    force, top = np.zeros(6), (0.0, "")
+    for c in range(data.ncon):  # the largest contact force of this substep, and its piece
+        mujoco.mj_contactForce(sim.model, data, c, force)
+        if force[0] * UN_TO_N > top[0]:
+            names = (data.contact[c].geom1, data.contact[c].geom2)
+            g = [mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, x) for x in names]
+            top = (force[0] * UN_TO_N, next((x for x in g if x.startswith("wall")), ""))
+    print(
+        f"  substep {j:2d}: {pen:+.3f} mm at segment {i} ({frac:.2f}); max contact "
+        f"{top[0]:.2f} N ({top[1]}); " + "; ".join(out)
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("case")
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--over", type=float, default=0.3, help="dump steps beyond this (mm)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--substeps-at", type=int, default=-1, help="trace this control step")
     args = ap.parse_args()
     config, motion = SimConfig(), MotionSpec()
     free = build_scene(None, load_guidewire("workhorse"), motion, config)
@@ -89,7 +124,11 @@ def main() -> None:
         if k % 4 == 0:
             a = rng.uniform(-1.0, 1.0, 2)
             a[0] = 0.3 + 0.7 * abs(a[0]) if rng.uniform() < 0.75 else -abs(a[0])
-        sim.step(a)
+        if k == args.substeps_at:
+            print(f"step {k}, action {np.round(a, 2)}:")
+            sim.step(a, functools.partial(_substep_line, sim, itertools.count()))
+        else:
+            sim.step(a)
         if not sim.is_finite():
             print(f"step {k}: unstable")
             break
