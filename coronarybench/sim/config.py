@@ -90,6 +90,9 @@ class SimConfig:
     # at n·z 0.2-0.4 on synthetic test/5 with (0.3, 0.8)); true normals at small n·z let the
     # J-tip out in narrow distal bends (1.5 mm on test/1 with (0, 0.3)).
     end_fade: tuple[float, float] = (0.3, 0.8)
+    # Local pool: projected planes at the worst sample's true clearance (walls.place_local_
+    # pieces). Off until measured beyond one traced case (benchmarks.md, "How the tip gets out").
+    plane_at_clearance: bool = False
     # Contact-force metrics: substep forces are capped here before the control-step mean
     # (contact_load.control_step_load: mass-scaled inertial transients are not loads). Above
     # the tasks' wall-force error limit (2 N), so a sustained load over the limit still counts.

@@ -259,6 +259,7 @@ class MjxSim:
             self.wire_radius,
             self.config.park_gap_mm,
             end_fade=self.config.end_fade,
+            at_clearance=self.config.plane_at_clearance,
             xp=jnp,
         )
         src = placed[3]

@@ -215,6 +215,7 @@ def place_local_pieces(
     park_distance: float = 50.0,
     end_fade: tuple[float, float] = (0.3, 0.8),
     xp=np,
+    at_clearance: bool = False,
 ):
     """Mocap poses (P, 3), (P, 4) of the local half-space pieces for wire samples (P, S, 3).
 
@@ -228,6 +229,10 @@ def place_local_pieces(
     the true normal kept (fading in over |n·z| in `end_fade`): then the rest of the segment
     lies away from the plane and cannot be cut by it. Pieces whose worst sample's surface is
     more than `park_gap` inside the wall are moved `park_distance` outward (parked).
+    `at_clearance`: put the plane at the worst sample's true clearance along the projected
+    normal instead of through the wall point, which lies only D·sqrt(1 - (n·z)²) from it: in
+    narrow bends the planes either side of a joint then closed in on the wire (a 1.7 kN pinch
+    on synthetic test/1, benchmarks/containment_probe.py --substeps-at).
     Also returns the worst signed distance per piece (for diagnostics) and the source of each
     piece's wall (ball index along the ball axis of `centers`, -1: catheter), by which a
     caller can move the piece with the wall between placements.
@@ -257,6 +262,8 @@ def place_local_pieces(
     norm = xp.linalg.norm(n_p, axis=-1, keepdims=True)
     # A wall normal along the segment has no part across it: keep the true normal there.
     n_p = xp.where(norm > 1e-6, n_p / xp.where(norm > 1e-6, norm, 1.0), n)
+    if at_clearance:
+        w = s[rows, k] - worst[:, None] * n_p  # sd < 0 inside: the plane D outward of the sample
     parked = (worst + wire_radius < -park_gap)[:, None]
     pos = xp.where(parked, w + park_distance * n_p, w)
     return pos, quat_z_to(-n_p, xp), worst, source

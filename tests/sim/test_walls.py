@@ -73,6 +73,34 @@ def test_local_pieces_tangent_parallel_and_parked():
     assert np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))
 
 
+@pytest.mark.parametrize("at_clearance", [False, True])
+def test_projected_plane_at_the_true_clearance(at_clearance):
+    """A segment at 60° to the tube axis, its middle sample 0.5 mm from the +y wall: the
+    segment-parallel plane through the wall point is 0.5 · sin 30° = 0.25 mm from it; with
+    `at_clearance` it is the full 0.5 mm (the pinch of benchmarks/containment_probe.py)."""
+    tree = shapes.straight_tube(length_mm=40.0)  # radius 1.5 around the x axis
+    samples = np.array([[[10.0, 0.8, 0.0], [11.0, 1.0, 0.0], [12.0, 0.8, 0.0]]])
+    direction = np.array([[np.cos(np.pi / 3), np.sin(np.pi / 3), 0.0]])
+    pos, quat, worst, _ = place_local_pieces(
+        samples,
+        np.array([[0.0, 0.5, 1.0]]),
+        direction,
+        tree.points,
+        tree.radii,
+        tree.tangent,
+        None,
+        0.178,
+        at_clearance=at_clearance,
+    )
+    assert worst[0] == pytest.approx(-0.5, abs=1e-9)
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, quat[0])
+    inward = m.reshape(3, 3)[:, 2]
+    assert inward @ direction[0] == pytest.approx(0.0, abs=1e-9)  # parallel to the segment
+    height = (samples[0, 1] - pos[0]) @ inward
+    assert height == pytest.approx(0.5 if at_clearance else 0.25, abs=1e-9)
+
+
 def test_local_pool_two_pieces_per_segment_at_least():
     pool = local_pool(np.array([12.0, 4.0, 1.0]), piece_mm=4.0)
     assert list(np.bincount(pool.segment)) == [3, 2, 2]
