@@ -88,9 +88,7 @@ def _substep_line(sim: CpuSim, counter: itertools.count) -> None:
     out = []
     for q in np.flatnonzero(pool.segment == i):
         if pool.f0[q] <= frac <= pool.f1[q]:
-            rot = np.zeros(9)
-            mujoco.mju_quat2Mat(rot, data.mocap_quat[sim._wall_mocap[q]])
-            inward = rot.reshape(3, 3)[:, 2]
+            inward = _inward(sim, [q])[0]
             height = (p - data.mocap_pos[sim._wall_mocap[q]]) @ inward
             out.append(f"piece {q}: n·wall {-inward @ n[0]:+.2f}, above {height:+.3f}")
     force, top = np.zeros(6), (0.0, "")
@@ -100,10 +98,29 @@ def _substep_line(sim: CpuSim, counter: itertools.count) -> None:
             names = (data.contact[c].geom1, data.contact[c].geom2)
             g = [mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, x) for x in names]
             top = (force[0] * UN_TO_N, next((x for x in g if x.startswith("wall")), ""))
+    if top[1]:  # how the loaded piece faces its neighbours, and how near it is to a joint
+        q = int(top[1][4:])
+        inward = _inward(sim, [q - 1, q, q + 1] if 0 < q < pool.n_pieces - 1 else [q, q, q])
+        joints = sim.segment_frames()[0]
+        gap = np.abs((joints - data.mocap_pos[sim._wall_mocap[q]]) @ inward[1]).min()
+        out.append(
+            f"{top[1]}: n·n(prev) {inward[1] @ inward[0]:+.2f}, n·n(next) "
+            f"{inward[1] @ inward[2]:+.2f}, plane {gap:.2f} mm from the nearest joint"
+        )
     print(
         f"  substep {j:2d}: {pen:+.3f} mm at segment {i} ({frac:.2f}); max contact "
         f"{top[0]:.2f} N ({top[1]}); " + "; ".join(out)
     )
+
+
+def _inward(sim: CpuSim, pieces: list[int]) -> np.ndarray:
+    """(len(pieces), 3) lumen-facing normals (+z) of the pieces' current poses."""
+    rot = np.zeros(9)
+    out = []
+    for q in pieces:
+        mujoco.mju_quat2Mat(rot, sim.data.mocap_quat[sim._wall_mocap[q]])
+        out.append(rot.reshape(3, 3)[:, 2].copy())
+    return np.asarray(out)
 
 
 def main() -> None:

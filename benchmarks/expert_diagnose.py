@@ -15,8 +15,10 @@ planned path are listed first (their arclength), since most failures happen at o
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
 import json
+import os
 import tempfile
 import time
 
@@ -39,6 +41,7 @@ def taper_override(taper_mm: float | None, wire: str = "workhorse") -> dict:
     spec["name"] = f"{wire}-taper{taper_mm:g}"
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(spec, f)
+    atexit.register(os.unlink, f.name)
     return {"guidewire": f.name}
 
 

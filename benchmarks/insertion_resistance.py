@@ -7,7 +7,7 @@ the wire and the planned path they are, and the path's bend radius near the tip'
     .venv/bin/python benchmarks/insertion_resistance.py --case 19 --target 0 --steps 33 --taper 0
 
 Session 7 found the expert's stalls at ~49 mm of insertion this way: the resisting contacts
-sat 25-30 mm behind the tip, where the two-section wire's full shaft stiffness began, in a
+sat 26-32 mm behind the tip, where the two-section wire's full shaft stiffness began, in a
 5-7 mm radius bend (pushing a beam into a bend takes EI k^2 / 2: 1.4 N at R = 5 mm).
 """
 

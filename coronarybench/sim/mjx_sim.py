@@ -248,7 +248,7 @@ class MjxSim:
             return jax.lax.top_k(-dist, k)[1].astype(jnp.int32)
 
         cand = jax.lax.cond(refresh, new_candidates, lambda: cand)
-        placed = place_local_pieces(
+        pos, quat, _, src = place_local_pieces(
             samples,
             jnp.asarray(s.fractions, self.dtype),
             direction[seg],
@@ -262,11 +262,10 @@ class MjxSim:
             at_clearance=self.config.plane_at_clearance,
             xp=jnp,
         )
-        src = placed[3]
         ball = jnp.take_along_axis(cand, jnp.maximum(src, 0)[:, None], axis=1)[:, 0]
         # The catheter moves with the ostium: ball 0 (s = 0) carries the same displacement.
         src = jnp.where(src < 0, 0, ball).astype(jnp.int32)
-        return placed[0], placed[1], src, cand
+        return pos, quat, src, cand
 
     def _at(self, case: CaseBank, d, t: jax.Array):
         """(model, data) with the catheter where the ostium is at time t.
