@@ -5,7 +5,8 @@
 #                                           # (STAB_S: counting budget, STAB_T: its timeout,
 #                                           # STAB_B / STAB_C: envs / steps per chunk,
 #                                           # NO16K=1: no 16,384-env row, WARM=N: a
-#                                           # WARM_B-env row timed after N untimed steps)
+#                                           # WARM_B-env row timed after N untimed steps,
+#                                           # MJX_IT="I L": MJX solver / line-search caps)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #
@@ -37,16 +38,22 @@ if [ -n "${EXPERT:-}" ]; then
 fi
 case "${1:-}" in
 sim)
-  TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu"
+  IT=(); SETS=()
+  if [ -n "${MJX_IT:-}" ]; then
+    read -r it ls <<< "$MJX_IT"
+    IT=(--iterations "$it" --ls-iterations "$ls")
+    SETS=(--set "sim_mjx_iterations=$it" --set "sim_mjx_ls_iterations=$ls")
+  fi
+  TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu ${IT[*]}"
   # deeper in an episode a step costs more than right after reset (session 7: two 10-step
   # chunks over the 100 cases at 4,096 envs took > 300 s): WARM untimed steps first
   [ -n "${WARM:-}" ] && step 240 $PY benchmarks/sim_throughput.py --steps 5 --schedule control \
-    --no-cpu --batch ${WARM_B:-1024} --warmup "$WARM" --json "$OUT/throughput_warm.json"
+    --no-cpu --batch ${WARM_B:-1024} --warmup "$WARM" "${IT[@]}" --json "$OUT/throughput_warm.json"
   # the 100 training cases; stops counting after STAB_S s of chunks (the table says how many
   # ran); STAB_B envs, STAB_C control steps per chunk
   step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch ${STAB_B:-4096} \
     --chunk ${STAB_C:-10} --schedule control --total 1e6 --max-wall ${STAB_S:-240} \
-    --json "$OUT/stability.json"
+    "${SETS[@]}" --json "$OUT/stability.json"
   [ -z "${NO16K:-}" ] && step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;

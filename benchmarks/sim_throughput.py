@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> None:
         help="';'-separated case specs (env i runs case i mod C)",
     )
     p.add_argument("--substeps", type=int)
-    p.add_argument("--iterations", type=int, help="solver iterations")
-    p.add_argument("--ls-iterations", type=int)
+    p.add_argument("--iterations", type=int, help="MJX solver iterations (cap)")
+    p.add_argument("--ls-iterations", type=int, help="MJX line-search iterations (cap)")
     p.add_argument("--tolerance", type=float)
     p.add_argument("--solver", choices=["Newton", "CG"])
     p.add_argument("--cone", choices=["pyramidal", "elliptic"])
@@ -67,9 +67,9 @@ def main(argv: list[str] | None = None) -> None:
         k: v
         for k, v in {
             "substeps": args.substeps,
-            "iterations": args.iterations,
-            "ls_iterations": args.ls_iterations,
             # MJX's solver fields (SimConfig.mjx_*); the CPU row keeps the CPU defaults.
+            "mjx_iterations": args.iterations,
+            "mjx_ls_iterations": args.ls_iterations,
             "mjx_tolerance": args.tolerance,
             "mjx_solver": args.solver,
             "cone": args.cone,

@@ -37,6 +37,11 @@ class SimConfig:
     # uses "" (the same solver on both backends).
     mjx_solver: str = "CG"
     mjx_tolerance: float = 1e-6
+    # MJX's iteration caps (0: iterations / ls_iterations above; ignored when mjx_solver is "").
+    # Under vmap MJX runs every env to the batch's slowest one, and its line search is a scan
+    # of lax.cond that becomes a select, so each CG iteration costs all ls_iterations.
+    mjx_iterations: int = 0
+    mjx_ls_iterations: int = 0
     cone: str = "pyramidal"
     # Wire discretisation (guidewire.segment_lengths).
     wire_length_mm: float = 180.0
@@ -115,6 +120,16 @@ class SimConfig:
         if not self.mjx_solver:
             return self.solver, self.tolerance
         return self.mjx_solver, self.mjx_tolerance
+
+    @property
+    def mjx_iteration_caps(self) -> tuple[int, int]:
+        """(iterations, ls_iterations) of the MJX backend."""
+        if not self.mjx_solver:
+            return self.iterations, self.ls_iterations
+        return (
+            self.mjx_iterations or self.iterations,
+            self.mjx_ls_iterations or self.ls_iterations,
+        )
 
     @property
     def timestep(self) -> float:

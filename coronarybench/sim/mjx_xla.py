@@ -64,3 +64,4 @@ def mjx_model_options(model, config, jacobian: str) -> None:
     solver, tolerance = config.mjx_solver_settings
     model.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver.upper()}")
     model.opt.tolerance = tolerance
+    model.opt.iterations, model.opt.ls_iterations = config.mjx_iteration_caps

@@ -92,3 +92,20 @@ def test_solver_settings_per_backend():
     for bad in ({"solver": "PGS"}, {"mjx_solver": "newton"}):
         with pytest.raises(InputError, match="solver must be one of"):
             SimConfig(**bad)
+
+
+def test_mjx_iteration_caps_reach_the_mjx_model():
+    """mjx_iterations / mjx_ls_iterations cap MJX's solver (0: the CPU caps); with
+    mjx_solver "" MJX runs the CPU solver with its caps too (the parity configuration)."""
+    import mujoco
+
+    from coronarybench.sim.mjx_xla import mjx_model_options
+
+    assert SimConfig().mjx_iteration_caps == (100, 50)
+    capped = SimConfig(mjx_iterations=20, mjx_ls_iterations=6)
+    assert capped.mjx_iteration_caps == (20, 6)
+    assert SimConfig(mjx_solver="", mjx_iterations=20).mjx_iteration_caps == (100, 50)
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    mjx_model_options(model, capped, "dense")
+    assert (model.opt.iterations, model.opt.ls_iterations) == (20, 6)
+    assert model.opt.solver == mujoco.mjtSolver.mjSOL_CG
