@@ -1,0 +1,82 @@
+"""Conditioning of the constraint solver's problem along a random-action episode (CPU MuJoCo).
+
+    python benchmarks/solver_conditioning.py --case 5 --steps 120 --every 20
+
+MuJoCo's Newton solver factors H = M + Jᵀ D J (active constraint rows); CG works with M⁻¹H
+(it is preconditioned by M). float32 keeps about 7 digits, so a Cholesky of H with
+cond(H) ≳ 1e7 loses positive definiteness. Prints cond(M), cond(H), the spread of D over the
+active rows and cond(M⁻¹H) every --every control steps of one episode (float64 throughout),
+to show why MJX's float32 Newton goes non-finite (benchmarks.md, session 8).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--split", default="train")
+    p.add_argument("--case", type=int, default=5)
+    p.add_argument("--target", type=int, default=0)
+    p.add_argument("--steps", type=int, default=120)
+    p.add_argument("--every", type=int, default=20)
+    p.add_argument(
+        "--d-scale",
+        type=float,
+        default=1.0,
+        help="also print cond(H) with D divided by this (what softer contacts would give)",
+    )
+    args = p.parse_args(argv)
+
+    import mujoco
+    import numpy as np
+    import scipy.linalg
+
+    from coronarybench.cli.bench import random_actions
+    from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+    env = CoronaryNavEnv(dataset="synthetic", split=args.split)
+    env.reset(seed=args.case, options={"case": args.case, "target": args.target})
+    sim = env._nav_sim(args.case).sim
+    m, d = sim.model, sim.data
+    print(f"{args.split}/{args.case} target {args.target}, nv {m.nv}")
+    soft = f" cond(H), D / {args.d_scale:g} |" if args.d_scale != 1.0 else ""
+    print(f"\n| step | active rows | cond(M) | D over active rows | cond(H) | cond(M⁻¹H) |{soft}")
+    print("|---:|---:|---:|---|---:|---:|" + ("---:|" if soft else ""))
+    quadratic = mujoco.mjtConstraintState.mjCNSTRSTATE_QUADRATIC
+    for k, a in enumerate(random_actions(np.random.default_rng(args.case), args.steps)):
+        *_, term, trunc, _ = env.step(a)
+        if k % args.every and not (term or trunc):
+            continue
+        full_m = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full_m)
+        jac = np.zeros((d.nefc, m.nv))
+        if d.nefc and mujoco.mj_isSparse(m):
+            mujoco.mju_sparse2dense(
+                jac, d.efc_J, d.efc_J_rownnz[: d.nefc], d.efc_J_rowadr[: d.nefc], d.efc_J_colind
+            )
+        elif d.nefc:
+            jac = d.efc_J[: d.nefc * m.nv].reshape(d.nefc, m.nv)
+        act = d.efc_state[: d.nefc] == quadratic
+        dd = d.efc_D[: d.nefc][act]
+        hess = full_m + (jac[act].T * dd) @ jac[act]
+        em = np.linalg.eigvalsh(full_m)
+        eh = np.linalg.eigvalsh(hess)
+        eg = scipy.linalg.eigh(hess, full_m, eigvals_only=True)
+        spread = f"{dd.min():.3g}..{dd.max():.3g}" if act.any() else "none"
+        extra = ""
+        if soft:
+            es = np.linalg.eigvalsh(full_m + (jac[act].T * (dd / args.d_scale)) @ jac[act])
+            extra = f" {es[-1] / es[0]:.3g} |"
+        print(
+            f"| {k} | {int(act.sum())} | {em[-1] / em[0]:.3g} | {spread} | "
+            f"{eh[-1] / eh[0]:.3g} | {eg[-1] / eg[0]:.3g} |{extra}",
+            flush=True,
+        )
+        if term or trunc:
+            break
+
+
+if __name__ == "__main__":
+    main()
