@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> None:
         default=1.0,
         help="also print cond(H) with D divided by this (what softer contacts would give)",
     )
+    p.add_argument("--modes", action="store_true", help="at the end: M's extreme eigenmodes")
     args = p.parse_args(argv)
 
     import mujoco
@@ -76,6 +77,35 @@ def main(argv: list[str] | None = None) -> None:
         )
         if term or trunc:
             break
+    if args.modes:
+        print_modes(m, d)
+
+
+def print_modes(m, d) -> None:
+    """The dofs that carry M's two smallest and its largest eigenvalue."""
+    import mujoco
+    import numpy as np
+
+    full_m = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full_m)
+    w, v = np.linalg.eigh(full_m)
+    names = []
+    for j in range(m.njnt):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+        names += [
+            f"{name}[{i}]"
+            for i in range(
+                int(m.jnt_dofnum[j])
+                if hasattr(m, "jnt_dofnum")
+                else {0: 6, 1: 3, 2: 1, 3: 1}[int(m.jnt_type[j])]
+            )
+        ]
+    print("\nM's eigenmodes at the last step (largest dof components):")
+    for e in (0, 1, m.nv - 1):
+        top = np.argsort(-np.abs(v[:, e]))[:3]
+        parts = ", ".join(f"{names[t]} {v[t, e]:+.2f}" for t in top)
+        print(f"- {w[e]:.3g}: {parts}")
+    print(f"- dof armature values: {sorted(set(np.round(m.dof_armature, 1).tolist()))}")
 
 
 if __name__ == "__main__":
