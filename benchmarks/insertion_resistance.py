@@ -74,7 +74,9 @@ def main() -> None:
     f6 = np.zeros(6)
     for i in range(d.ncon):
         c = d.contact[i]
-        n_rows = 2 * (c.dim - 1) if c.dim > 1 else 1  # pyramidal cone: 2 (dim - 1) rows
+        # pyramidal cone: 2 (dim - 1) rows per contact; elliptic: dim rows
+        elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        n_rows = c.dim if elliptic or c.dim == 1 else 2 * (c.dim - 1)
         mujoco.mj_contactForce(m, d, i, f6)
         s, dist = project_on_polyline(path, c.pos)
         k = int(np.argmin(np.linalg.norm(wire - c.pos, axis=1)))

@@ -130,11 +130,20 @@ def _wire(args: argparse.Namespace):
 
 
 def _settings(pairs: list[str]) -> dict:
-    """SimConfig overrides from `field=value` (numbers; ':' separates tuple items)."""
+    """SimConfig overrides from `field=value` (numbers or text; ':' separates tuple items)."""
+
+    def parse(v: str):
+        for cast in (int, float):
+            try:
+                return cast(v)
+            except ValueError:
+                continue
+        return v
+
     out = {}
     for pair in pairs:
         key, _, value = pair.partition("=")
-        items = [float(v) if "." in v or "e" in v else int(v) for v in value.split(":")]
+        items = [parse(v) for v in value.split(":")]
         out[key] = tuple(items) if len(items) > 1 else items[0]
     return out
 

@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> None:
         default=1.0,
         help="also print cond(H) with D divided by this (what softer contacts would give)",
     )
+    p.add_argument("--set", dest="settings", action="append", default=[], help="key=value")
     p.add_argument("--modes", action="store_true", help="at the end: M's extreme eigenmodes")
     args = p.parse_args(argv)
 
@@ -35,9 +36,10 @@ def main(argv: list[str] | None = None) -> None:
     import scipy.linalg
 
     from coronarybench.cli.bench import random_actions
+    from coronarybench.cli.run import _overrides
     from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
-    env = CoronaryNavEnv(dataset="synthetic", split=args.split)
+    env = CoronaryNavEnv(dataset="synthetic", split=args.split, **_overrides(tuple(args.settings)))
     env.reset(seed=args.case, options={"case": args.case, "target": args.target})
     sim = env._nav_sim(args.case).sim
     m, d = sim.model, sim.data
