@@ -29,6 +29,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--set", dest="settings", action="append", default=[], help="key=value")
     p.add_argument("--modes", action="store_true", help="at the end: M's extreme eigenmodes")
+    p.add_argument(
+        "--rows",
+        action="store_true",
+        help="at the end: per active row, MuJoCo's diagA against the true J M⁻¹ Jᵀ, and D · that",
+    )
     args = p.parse_args(argv)
 
     import mujoco
@@ -81,6 +86,42 @@ def main(argv: list[str] | None = None) -> None:
             break
     if args.modes:
         print_modes(m, d)
+    if args.rows:
+        print_rows(m, d)
+
+
+def print_rows(m, d) -> None:
+    """MuJoCo sizes a row's regulariser R = (1 - imp) / imp · diagA, so D · J M⁻¹ Jᵀ should be
+    about imp / (1 - imp); a diagA far below the true J M⁻¹ Jᵀ makes the row stiffer."""
+    import mujoco
+    import numpy as np
+
+    full_m = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full_m)
+    jac = np.zeros((d.nefc, m.nv))
+    if d.nefc and mujoco.mj_isSparse(m):
+        mujoco.mju_sparse2dense(
+            jac, d.efc_J, d.efc_J_rownnz[: d.nefc], d.efc_J_rowadr[: d.nefc], d.efc_J_colind
+        )
+    elif d.nefc:
+        jac = d.efc_J[: d.nefc * m.nv].reshape(d.nefc, m.nv)
+    true_a = np.einsum("ij,ji->i", jac, np.linalg.solve(full_m, jac.T))
+    active = np.flatnonzero(
+        d.efc_state[: d.nefc] != mujoco.mjtConstraintState.mjCNSTRSTATE_SATISFIED
+    )
+    print(f"\nactive rows at the last step ({m.opt.cone=}):")
+    print("| row | body | body invweight0 (trans) | diagA | true J M⁻¹ Jᵀ | D · true |")
+    print("|---:|---|---:|---:|---:|---:|")
+    for i in active[:8]:
+        g = d.contact[d.efc_id[i]].geom
+        b = max(
+            int(m.geom_bodyid[g[0]]), int(m.geom_bodyid[g[1]]), key=lambda k: m.body_mocapid[k] < 0
+        )
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        print(
+            f"| {i} | {name} | {m.body_invweight0[b][0]:.3g} | {d.efc_diagA[i]:.3g} | "
+            f"{true_a[i]:.3g} | {d.efc_D[i] * true_a[i]:.4g} |"
+        )
 
 
 def print_modes(m, d) -> None:
