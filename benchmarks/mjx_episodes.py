@@ -4,6 +4,8 @@
     python benchmarks/mjx_episodes.py --x64 \
         --variant newton:sim_mjx_solver=Newton,sim_mjx_tolerance=1e-8
     python benchmarks/mjx_episodes.py --variant cg1000:sim_mjx_iterations=1000
+    python benchmarks/mjx_episodes.py \
+        --variant stiff:sim_cone=elliptic,sim_contact_solimp=0.99:0.999:0.02:0.5:2
 
 Each variant runs one episode per case (target 0) of CoronaryNavMjx with benchmarks/sim_cpu.py's
 random policy (seed = case index, the same actions for every variant) until success, a
@@ -53,7 +55,13 @@ def main(argv: list[str] | None = None) -> None:
     variants = []
     for v in args.variant or ["default:"]:
         name, _, sets = v.partition(":")
-        variants.append((name, _overrides(tuple(s for s in sets.split(",") if s))))
+        ov = _overrides(tuple(s for s in sets.split(",") if s))
+        # ':' separates tuple items (sim_contact_solimp=0.99:0.999:0.02:0.5:2)
+        ov = {
+            k: tuple(float(x) for x in v.split(":")) if isinstance(v, str) and ":" in v else v
+            for k, v in ov.items()
+        }
+        variants.append((name, ov))
     dtype = "float64" if args.x64 else "float32"
     print(f"{args.split} cases {cases}, {dtype}, {args.steps} control steps at most")
     print("\n| variant | case | steps | outcome | max pen (mm) | steps > 0.2 mm out | s |")
