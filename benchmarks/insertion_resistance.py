@@ -72,10 +72,10 @@ def main() -> None:
           f"the slide {slide.sum() / MODEL_FORCE_PER_N:+.3f} N ({d.ncon} contacts)")  # fmt: skip
     rows = []
     f6 = np.zeros(6)
+    elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     for i in range(d.ncon):
         c = d.contact[i]
         # pyramidal cone: 2 (dim - 1) rows per contact; elliptic: dim rows
-        elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         n_rows = c.dim if elliptic or c.dim == 1 else 2 * (c.dim - 1)
         mujoco.mj_contactForce(m, d, i, f6)
         s, dist = project_on_polyline(path, c.pos)

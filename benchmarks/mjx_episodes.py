@@ -45,9 +45,9 @@ def main(argv: list[str] | None = None) -> None:
     import jax
     import jax.numpy as jnp
     import numpy as np
+    from sim_cpu import parse_settings
 
     from coronarybench.cli.bench import random_actions, versions
-    from coronarybench.cli.run import _overrides
     from coronarybench.tasks.coronary_nav_mjx import CoronaryNavMjx
     from coronarybench.tasks.functional import env_jit
 
@@ -55,13 +55,8 @@ def main(argv: list[str] | None = None) -> None:
     variants = []
     for v in args.variant or ["default:"]:
         name, _, sets = v.partition(":")
-        ov = _overrides(tuple(s for s in sets.split(",") if s))
         # ':' separates tuple items (sim_contact_solimp=0.99:0.999:0.02:0.5:2)
-        ov = {
-            k: tuple(float(x) for x in v.split(":")) if isinstance(v, str) and ":" in v else v
-            for k, v in ov.items()
-        }
-        variants.append((name, ov))
+        variants.append((name, parse_settings([s for s in sets.split(",") if s])))
     dtype = "float64" if args.x64 else "float32"
     print(f"{args.split} cases {cases}, {dtype}, {args.steps} control steps at most")
     print("\n| variant | case | steps | outcome | max pen (mm) | steps > 0.2 mm out | s |")

@@ -110,7 +110,7 @@ def _job(job: tuple) -> tuple:
         iterations=args.iterations,
         ls_iterations=args.ls_iterations,
         end_fade=fade,
-        **_settings(args.set),
+        **parse_settings(args.set),
     )
     motion = MotionSpec.static() if args.static else MotionSpec()
     free = build_scene(None, _wire(args), motion, config)  # one model, every case
@@ -129,21 +129,14 @@ def _wire(args: argparse.Namespace):
     return wire
 
 
-def _settings(pairs: list[str]) -> dict:
-    """SimConfig overrides from `field=value` (numbers or text; ':' separates tuple items)."""
-
-    def parse(v: str):
-        for cast in (int, float):
-            try:
-                return cast(v)
-            except ValueError:
-                continue
-        return v
+def parse_settings(pairs: list[str]) -> dict:
+    """Overrides from `field=value` (`cli.run.parse_value`; ':' separates tuple items)."""
+    from coronarybench.cli.run import parse_value
 
     out = {}
     for pair in pairs:
         key, _, value = pair.partition("=")
-        items = [parse(v) for v in value.split(":")]
+        items = [parse_value(v) for v in value.split(":")]
         out[key] = tuple(items) if len(items) > 1 else items[0]
     return out
 
@@ -221,7 +214,7 @@ def main() -> None:
         f"{free.chain.n_segments} segments, nv {m.nv}, "
         f"{free.pool.n_pieces} wall pieces, motion {'off' if args.static else 'on'}, "
         f"{args.steps} control steps per case, seed {args.seed}, {args.workers} workers, "
-        f"settings {_settings(args.set) or 'default'}\n"
+        f"settings {parse_settings(args.set) or 'default'}\n"
     )
     print(
         "| substeps | dt (ms) | end fade | case | steps run | first unstable | NaN count "

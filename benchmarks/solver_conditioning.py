@@ -36,7 +36,6 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = p.parse_args(argv)
 
-    import mujoco
     import numpy as np
     import scipy.linalg
 
@@ -52,21 +51,11 @@ def main(argv: list[str] | None = None) -> None:
     soft = f" cond(H), D / {args.d_scale:g} |" if args.d_scale != 1.0 else ""
     print(f"\n| step | active rows | cond(M) | D over active rows | cond(H) | cond(M⁻¹H) |{soft}")
     print("|---:|---:|---:|---|---:|---:|" + ("---:|" if soft else ""))
-    quadratic = mujoco.mjtConstraintState.mjCNSTRSTATE_QUADRATIC
     for k, a in enumerate(random_actions(np.random.default_rng(args.case), args.steps)):
         *_, term, trunc, _ = env.step(a)
         if k % args.every and not (term or trunc):
             continue
-        full_m = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, d, full_m)
-        jac = np.zeros((d.nefc, m.nv))
-        if d.nefc and mujoco.mj_isSparse(m):
-            mujoco.mju_sparse2dense(
-                jac, d.efc_J, d.efc_J_rownnz[: d.nefc], d.efc_J_rowadr[: d.nefc], d.efc_J_colind
-            )
-        elif d.nefc:
-            jac = d.efc_J[: d.nefc * m.nv].reshape(d.nefc, m.nv)
-        act = d.efc_state[: d.nefc] == quadratic
+        full_m, jac, act = dense_problem(m, d)
         dd = d.efc_D[: d.nefc][act]
         hess = full_m + (jac[act].T * dd) @ jac[act]
         em = np.linalg.eigvalsh(full_m)
@@ -90,9 +79,10 @@ def main(argv: list[str] | None = None) -> None:
         print_rows(m, d)
 
 
-def print_rows(m, d) -> None:
-    """MuJoCo sizes a row's regulariser R = (1 - imp) / imp · diagA, so D · J M⁻¹ Jᵀ should be
-    about imp / (1 - imp); a diagA far below the true J M⁻¹ Jᵀ makes the row stiffer."""
+def dense_problem(m, d):
+    """(M, J, active): the dense mass matrix, the constraint Jacobian and the rows that are
+    not satisfied (pyramidal: the quadratic ones; elliptic: the cone rows, whose exact Hessian
+    block is approximated here by D J J^T like the others)."""
     import mujoco
     import numpy as np
 
@@ -105,18 +95,24 @@ def print_rows(m, d) -> None:
         )
     elif d.nefc:
         jac = d.efc_J[: d.nefc * m.nv].reshape(d.nefc, m.nv)
+    active = d.efc_state[: d.nefc] != mujoco.mjtConstraintState.mjCNSTRSTATE_SATISFIED
+    return full_m, jac, active
+
+
+def print_rows(m, d) -> None:
+    """MuJoCo sizes a row's regulariser R = (1 - imp) / imp · diagA, so D · J M⁻¹ Jᵀ should be
+    about imp / (1 - imp); a diagA far below the true J M⁻¹ Jᵀ makes the row stiffer."""
+    import mujoco
+    import numpy as np
+
+    full_m, jac, act = dense_problem(m, d)
     true_a = np.einsum("ij,ji->i", jac, np.linalg.solve(full_m, jac.T))
-    active = np.flatnonzero(
-        d.efc_state[: d.nefc] != mujoco.mjtConstraintState.mjCNSTRSTATE_SATISFIED
-    )
-    print(f"\nactive rows at the last step ({m.opt.cone=}):")
+    print(f"\nactive rows at the last step ({mujoco.mjtCone(m.opt.cone).name}):")
     print("| row | body | body invweight0 (trans) | diagA | true J M⁻¹ Jᵀ | D · true |")
     print("|---:|---|---:|---:|---:|---:|")
-    for i in active[:8]:
-        g = d.contact[d.efc_id[i]].geom
-        b = max(
-            int(m.geom_bodyid[g[0]]), int(m.geom_bodyid[g[1]]), key=lambda k: m.body_mocapid[k] < 0
-        )
+    for i in np.flatnonzero(act)[:8]:
+        # the wire's body: the other one is a mocap wall piece
+        b = next(b for b in m.geom_bodyid[d.contact[d.efc_id[i]].geom] if m.body_mocapid[b] < 0)
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
         print(
             f"| {i} | {name} | {m.body_invweight0[b][0]:.3g} | {d.efc_diagA[i]:.3g} | "
@@ -129,20 +125,11 @@ def print_modes(m, d) -> None:
     import mujoco
     import numpy as np
 
-    full_m = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, full_m)
-    w, v = np.linalg.eigh(full_m)
-    names = []
-    for j in range(m.njnt):
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
-        names += [
-            f"{name}[{i}]"
-            for i in range(
-                int(m.jnt_dofnum[j])
-                if hasattr(m, "jnt_dofnum")
-                else {0: 6, 1: 3, 2: 1, 3: 1}[int(m.jnt_type[j])]
-            )
-        ]
+    w, v = np.linalg.eigh(dense_problem(m, d)[0])
+    names = [
+        f"{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)}[{i - m.jnt_dofadr[j]}]"
+        for i, j in enumerate(m.dof_jntid)
+    ]
     print("\nM's eigenmodes at the last step (largest dof components):")
     for e in (0, 1, m.nv - 1):
         top = np.argsort(-np.abs(v[:, e]))[:3]

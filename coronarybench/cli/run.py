@@ -47,21 +47,24 @@ def _check_out(out: str) -> Path:
     return path
 
 
+def parse_value(value: str) -> int | float | bool | str:
+    """A --set value as int, float, bool or text."""
+    for cast in (int, float):
+        try:
+            return cast(value)
+        except ValueError:
+            continue
+    return {"true": True, "false": False}.get(value.lower(), value)
+
+
 def _overrides(pairs: tuple[str, ...]) -> dict:
-    """--set key=value pairs as config overrides (values parsed as int, float, bool or text)."""
+    """--set key=value pairs as config overrides (values parsed by `parse_value`)."""
     out = {}
     for pair in pairs:
         if "=" not in pair:
             raise InputError(pair, "--set takes key=value")
         key, value = pair.split("=", 1)
-        for cast in (int, float):
-            try:
-                out[key] = cast(value)
-                break
-            except ValueError:
-                continue
-        else:
-            out[key] = {"true": True, "false": False}.get(value.lower(), value)
+        out[key] = parse_value(value)
     return out
 
 
