@@ -45,6 +45,21 @@ def taper_override(taper_mm: float | None, wire: str = "workhorse") -> dict:
     return {"guidewire": f.name}
 
 
+def print_substep_loads(forces: np.ndarray, sim_cfg) -> None:
+    """A control step's (substeps, n_seg) contact forces (N): is its load a sustained push or a
+    few saturated kicks? The most loaded segment's series, its substeps at the cap, and the
+    segments loaded in the step."""
+    cap = sim_cfg.force_cap_n
+    seg = int(np.minimum(forces, cap).mean(axis=0).argmax())
+    f = forces[:, seg]
+    loaded = np.flatnonzero(forces.max(axis=0) > 0.05)
+    print(f"     segment {seg}: mean(capped) {np.minimum(f, cap).mean():.2f} N, "
+          f"{int((f >= cap).sum())}/{len(f)} substeps at the {cap:g} N cap, "
+          f"max {f.max():.1f} N, median {np.median(f):.2f} N; segments > 0.05 N: "
+          f"{loaded.tolist()}")  # fmt: skip
+    print("     " + " ".join(f"{x:.1f}" for x in f))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--dataset", default="synthetic")
@@ -57,6 +72,12 @@ def main() -> None:
     ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
     ap.add_argument("--agent-set", dest="agent_settings", action="append", default=[])
     ap.add_argument("--taper", type=float, default=None, help="override taper_length_mm (mm)")
+    ap.add_argument(
+        "--loads-over",
+        type=float,
+        default=None,
+        help="after a step whose wall load (N) exceeds this, its substep profile",
+    )
     args = ap.parse_args()
     overrides = _overrides(tuple(args.settings)) | taper_override(args.taper)
     env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **overrides)
@@ -94,6 +115,8 @@ def main() -> None:
                   f"{info['wall_force_n']:5.2f} {env._forces[1]:4.2f} {pen:+.2f} "
                   f"{info['insertion_mm']:6.1f} {mode}")  # fmt: skip
         prev_mode = mode
+        if args.loads_over is not None and info["wall_force_n"] > args.loads_over:
+            print_substep_loads(np.asarray(env._nav._substep_forces), env._nav.config.sim)
     m = info["metrics"]
     end = "success" if m["success"] else info.get("sim_error_reason") or "timeout"
     print(f"end: {end} after {step} steps, RD {m['relative_distance']:.2f}, "

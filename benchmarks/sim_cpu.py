@@ -168,7 +168,7 @@ def main() -> None:
     ap.add_argument("--wire", default="workhorse")
     ap.add_argument("--taper", type=float, default=None, help="override taper_length_mm (mm)")
     ap.add_argument("--substeps", default="67")
-    ap.add_argument("--segment-max-mm", type=float, default=6.0)
+    ap.add_argument("--segment-max-mm", type=float, default=SimConfig.segment_max_mm)
     ap.add_argument(
         "--end-fade", default="0.3:0.8", help="SimConfig.end_fade variants, e.g. 0.3:0.8,0:0.3"
     )

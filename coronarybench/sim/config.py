@@ -31,10 +31,10 @@ class SimConfig:
     ls_iterations: int = 50
     tolerance: float = 1e-8
     # MJX's solver (MjxSim; "" = solver and tolerance above). The same constraint problem,
-    # another method: in float32 on the GPU Newton diverged at the first wall contacts (wire
-    # 18 mm out, NaN from control step ~19, its iteration cap hit every substep) where CG at
-    # 1e-6 stayed within 0.07 mm of the lumen on the same episode. The float64 parity test
-    # uses "" (the same solver on both backends).
+    # another method. With pyramidal cones Newton diverged in float32 at the first wall
+    # contacts where CG held longer (the cone, below, was the cause); with elliptic cones both
+    # kept 5 random episodes finite and inside (benchmarks/mjx_episodes.py). The float64
+    # parity test uses "" (the same solver on both backends).
     mjx_solver: str = "CG"
     mjx_tolerance: float = 1e-6
     # MJX's iteration caps (0: iterations / ls_iterations above; ignored when mjx_solver is "").
@@ -42,11 +42,25 @@ class SimConfig:
     # of lax.cond that becomes a select, so each CG iteration costs all ls_iterations.
     mjx_iterations: int = 0
     mjx_ls_iterations: int = 0
-    cone: str = "pyramidal"
+    # Elliptic friction cones. Pyramidal ones at the wire's mu = 0.05 scale each pyramid row's
+    # diagA by 2 mu^2, which made the normal ~400x stiffer than solimp asks (cond(M + J'DJ)
+    # ~5e8): MJX float32 went non-finite or out of the lumen in 5 of 5 random episodes, and the
+    # CPU wire reached 1.8 mm out. Elliptic: 0 of 5 in MJX, 0.52 mm worst on CPU (benchmarks.md,
+    # "Session 8": benchmarks/solver_conditioning.py --rows, mjx_episodes.py, sim_cpu.py).
+    cone: str = "elliptic"
     # Wire discretisation (guidewire.segment_lengths).
     wire_length_mm: float = 180.0
     segment_min_mm: float = 1.0
-    segment_max_mm: float = 6.0  # 34 bodies; 12 mm (21, MJX-friendlier) did worse in bends
+    # 39 bodies: segments <= 4 mm within 70 mm of the tip, <= 6 mm beyond. A straight segment
+    # of length l fits a bend of radius R only if its sagitta l² / 8R is below the free width
+    # 2r - d: in synthetic distal bends (r 0.7 mm, R 4-5 mm) 6 mm segments wedged, and the
+    # wedge carried 70-300 N contact forces (the scripted expert's "wall force" errors;
+    # benchmarks/expert_diagnose.py --loads-over); 4 mm ones fit (0.5 mm at R = 4). 4 mm over
+    # the whole wire is 48 bodies (MJX compile time grows with depth); the 6 mm shaft fits
+    # R > 2.7 mm where r >= 1 mm. 12 mm (21 bodies) did worse in bends still.
+    segment_max_mm: float = 6.0
+    segment_fine_mm: float = 4.0
+    segment_fine_length_mm: float = 70.0
     segment_growth: float = 1.35
     # Quasi-static wire: joint armature = armature_factor · k · dt² makes every bending mode
     # slower than the step (ω dt = 1/sqrt(factor)); damping at damping_ratio of critical.
@@ -81,10 +95,11 @@ class SimConfig:
     # Contacts (wall pieces dominate: pair / priority parameters).
     contact_timeconst: float = 0.0  # s; 0 -> 2 timestep (the smallest MuJoCo accepts)
     contact_dampratio: float = 1.0
-    # Impedance 0.98 -> 0.995 within 0.02 mm (static penetration ∝ (1 - d) / d²). With the
-    # mass-scaled wire, (0.99, 0.999) kicked the wire unstable on a Y bifurcation; (0.95, 0.99)
-    # let it 0.25 mm out (benchmarks/sim_cpu.py, report).
-    contact_solimp: tuple[float, float, float, float, float] = (0.98, 0.995, 0.02, 0.5, 2.0)
+    # Impedance 0.99 -> 0.999 within 0.02 mm (static penetration ∝ (1 - d) / d²). With
+    # elliptic cones the contact is as stiff as solimp asks, and (0.98, 0.995) let synthetic
+    # test/2 sit 0.5 mm deep for 15 % of its steps (0.16 mm at 0.99 -> 0.999). (With pyramidal
+    # cones (0.99, 0.999) had kicked the wire unstable on a Y bifurcation.)
+    contact_solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.02, 0.5, 2.0)
     contact_margin_mm: float = 0.0
     piece_mm: float = 4.0  # local pool: pieces per segment = max(2, ceil(l / piece_mm))
     piece_sample_mm: float = 0.5  # local pool: wire samples per piece at most this far apart

@@ -131,21 +131,31 @@ class WireChain:
 
 
 def segment_lengths(
-    total_mm: float, min_mm: float = 1.0, max_mm: float = 12.0, growth: float = 1.35
+    total_mm: float,
+    min_mm: float = 1.0,
+    max_mm: float = 12.0,
+    growth: float = 1.35,
+    fine_mm: float | None = None,
+    fine_length_mm: float = 0.0,
 ) -> np.ndarray:
-    """Segment lengths proximal -> distal: fine at the tip, growing geometrically to `max_mm`.
+    """Segment lengths proximal -> distal: fine at the tip, growing geometrically to `max_mm`
+    (to `fine_mm` while within `fine_length_mm` of the tip, when given).
 
     A short chain keeps MJX compile time and step cost low (both grow with chain depth) while
-    the distal part, which meets bifurcations and is observed, stays fine. The proximal
-    (base) segment takes the remainder, at least `min_mm`.
+    the distal part, which meets bifurcations and narrow bends and is observed, stays fine.
+    The proximal (base) segment takes the remainder, at least `min_mm`.
     """
-    if not 0.0 < min_mm <= max_mm or total_mm < min_mm or growth < 1.0:
-        raise InputError("wire", "bad segment sizes (need 0 < min <= max <= total, growth >= 1)")
+    fine = max_mm if fine_mm is None else fine_mm
+    if not 0.0 < min_mm <= min(fine, max_mm) or total_mm < min_mm or growth < 1.0:
+        raise InputError(
+            "wire", "bad segment sizes (need 0 < min <= fine, max <= total, growth >= 1)"
+        )
     out: list[float] = []
     length = min_mm
     while sum(out) + length < total_mm - 1e-9:
         out.append(length)
-        length = min(length * growth, max_mm)
+        cap = fine if sum(out) < fine_length_mm - 1e-9 else max_mm
+        length = min(length * growth, cap)
     rest = total_mm - sum(out)
     if rest < 0.5 * min_mm and out:
         out[-1] += rest
@@ -190,6 +200,8 @@ def discretize(
     max_mm: float = 12.0,
     growth: float = 1.35,
     lengths: np.ndarray | None = None,
+    fine_mm: float | None = None,
+    fine_length_mm: float = 0.0,
 ) -> WireChain:
     """Chain of capsules for `spec`: k_j = EI / l with l the beam length the joint stands for.
 
@@ -202,7 +214,7 @@ def discretize(
     """
     seg = np.asarray(lengths, dtype=np.float64) if lengths is not None else None
     if seg is None:
-        seg = segment_lengths(total_mm, min_mm, max_mm, growth)
+        seg = segment_lengths(total_mm, min_mm, max_mm, growth, fine_mm, fine_length_mm)
     total = float(seg.sum())
     edges = np.concatenate([[0.0], np.cumsum(seg)])
     ei_seg = seg / _section_compliance(spec, total, edges[:-1], edges[1:])

@@ -257,6 +257,8 @@ def build_scene(
         config.segment_min_mm,
         config.segment_max_mm,
         config.segment_growth,
+        fine_mm=config.segment_fine_mm,
+        fine_length_mm=config.segment_fine_length_mm,
     )
     case = make_case(tree, motion, config) if tree is not None else None
     if config.wall_mode == "full" and case is None:

@@ -55,6 +55,19 @@ def test_segment_lengths_fine_at_tip_and_sum():
     assert len(seg) <= 24  # short chain for MJX at the 12 mm shaft segments used here
 
 
+def test_segment_lengths_fine_zone_behind_the_tip():
+    """Segments <= fine_mm while their distal end is within fine_length_mm of the tip."""
+    seg = segment_lengths(180.0, 1.0, 6.0, 1.35, fine_mm=4.0, fine_length_mm=70.0)
+    from_tip = np.cumsum(seg[::-1])  # proximal end of each segment, distance from the tip
+    starts = from_tip - seg[::-1]
+    assert seg.sum() == pytest.approx(180.0)
+    assert seg[::-1][starts < 70.0 - 1e-9].max() == pytest.approx(4.0)
+    assert seg[1:].max() == pytest.approx(6.0)
+    assert len(seg) < len(segment_lengths(180.0, 1.0, 4.0, 1.35))  # cheaper than 4 mm throughout
+    with pytest.raises(InputError):
+        segment_lengths(180.0, 2.0, 6.0, 1.35, fine_mm=1.0)
+
+
 def test_units_of_joint_stiffness():
     # Uniform wire, 10 mm segments: k = EI / l = 1e-4 N·m² · 1e12 / 10 mm = 1e7 g·mm²/s².
     w = dataclasses.replace(load_guidewire("workhorse"), shaft_ei_nm2=1e-4, tip_ei_nm2=1e-4)

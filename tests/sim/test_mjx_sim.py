@@ -22,7 +22,7 @@ from coronarybench.sim.scene import wire_geom_segments
 from coronarybench.vessels import shapes
 
 PARITY_STEPS = 50
-EXACT_STEPS = 25
+EXACT_STEPS = 23
 # Tolerances (mm) of the parity test; see test_parity_with_cpu_mujoco_float64.
 EXACT_TOL_MM = 1e-3
 PARITY_TOL_MM = 1.0
@@ -78,7 +78,7 @@ def test_case_bank_matches_case_arrays():
 
 
 def test_place_walls_matches_cpu_sim():
-    """The JAX wire kinematics and placement of the default 34-segment model give CpuSim's."""
+    """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's."""
     import jax.numpy as jnp
 
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
@@ -211,26 +211,29 @@ def parity() -> dict:
 
 @pytest.mark.slow
 def test_parity_with_cpu_mujoco_float64():
-    """MJX in float64 follows CPU MuJoCo on the same episode (default 34-segment model).
+    """MJX in float64 follows CPU MuJoCo on the same episode (default 39-segment model).
 
     Y bifurcation with cardiac + respiratory motion, J-tip roll 0.7 rad, 50 control steps of
     the random policy (the wire goes ~80 mm in, into the bifurcation). Measured divergence of
-    the wire points (max over the 35 joints and the tip): 1e-13 .. 1e-9 mm for 31 steps
-    (round-off of two implementations of the same algorithm), then 5e-4 mm at step 32 and
-    0.1-0.45 mm afterwards. Traced substep by substep: with identical inputs (qpos and every
-    mocap pose equal to 2e-11) one substep in contact with the carina gave qpos 5e-7 apart —
-    MuJoCo's and MJX's Newton solvers (different line searches) both stop at tolerance 1e-8
-    on the cost, not on qacc. The placement then amplifies it: a piece's plane goes through
-    its deepest wire sample, and where samples are nearly tied a 1e-6 change picks another
-    sample (another wall normal on a curved wall), so the two runs then differ like any
-    chaotic contact-rich simulation, without bias (penetrations within a few 0.01 mm).
-    Tolerances: EXACT_TOL_MM = 1e-3 mm for the first EXACT_STEPS = 25 steps (free motion, then
-    wall contacts from step 20; measured <= 3e-10 mm, 5e-8 mm with a 0.2 N drive, while a
-    wrong frame, sign or placement gives > 0.1 mm within a step), with the contact forces and
-    loads equal to 1e-4; PARITY_TOL_MM =
-    1 mm over all 50 steps: below the smallest lumen radius of the case (1.2 mm), so both
-    wires stay in the same vessel at the same depth (measured 0.45 mm; 0.83 mm with a 0.2 N
-    drive, SimConfig.insertion_kv = 8e3).
+    the wire points (max over the 39 joints and the tip), elliptic cones: 5e-15 .. 9e-12 mm for
+    the 15 contact-free steps (round-off of two implementations of the same algorithm), 1e-5 ..
+    1e-4 mm from the first wall contact (step 15) to step 23, then 1e-3 mm from step 26 and
+    up to 0.5 mm afterwards. MuJoCo's and MJX's Newton solvers (different line searches) both
+    stop at tolerance 1e-8 on the cost, not on qacc (6 mm segments: at 1e-10 the first 25
+    steps stayed within 3e-5 mm, at 1e-8 within 3e-4; with pyramidal cones the same solvers
+    agreed to 1e-9 mm for 31 steps). Traced substep by substep, the placement then amplifies
+    it: a piece's plane goes through its deepest wire sample, and where samples are nearly
+    tied a 1e-6 change picks another sample (another wall normal on a curved wall), so the two
+    runs then differ like any chaotic contact-rich simulation, without bias (penetrations
+    within a few 0.01 mm).
+    Tolerances: EXACT_TOL_MM = 1e-3 mm for the first EXACT_STEPS = 23 steps (free motion, then
+    wall contacts in 5 steps; measured 1e-4 mm, while a wrong frame, sign or placement gives
+    > 0.1 mm within a step); there the per-segment control-step loads agree to 1e-4 (measured
+    3e-5 of the peak) and the last substep's contact force to 1e-3 (measured 2.9e-4: one
+    substep's force is where the solvers stop; CPU MuJoCo's own moved 3e-4 between
+    tolerances 1e-8 and 1e-10). PARITY_TOL_MM = 1 mm over all 50 steps: below the smallest
+    lumen radius of the case (1.2 mm), so both wires stay in the same vessel at the same depth
+    (measured 0.48 mm).
     """
     out = _isolated("parity", x64=True)
     div = np.asarray(out["divergence_mm"])
@@ -246,7 +249,7 @@ def test_parity_with_cpu_mujoco_float64():
     # Contact forces (model units) of the last substep agree while the states do, and so do
     # the per-segment control-step loads (capped means of every substep, SimState.seg_force).
     f_cpu, f_mjx = np.asarray(out["force_cpu"]), np.asarray(out["force_mjx"])
-    np.testing.assert_allclose(f_mjx[:EXACT_STEPS], f_cpu[:EXACT_STEPS], rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(f_mjx[:EXACT_STEPS], f_cpu[:EXACT_STEPS], rtol=1e-3, atol=1e-3)
     p_cpu, p_mjx = np.asarray(out["peak_cpu"]), np.asarray(out["peak_mjx"])
     assert p_cpu.shape == p_mjx.shape == (len(div) - 1, p_cpu.shape[1])
     assert p_cpu[:EXACT_STEPS].max() > 0.0  # the exact phase has wall contacts

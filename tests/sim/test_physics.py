@@ -90,8 +90,9 @@ def test_random_actions_stay_finite_in_synthetic_tree(synthetic_random_run):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known (issue 3): the tapered workhorse wire no longer stalls at 49 mm here; deeper "
-    "in, its tip is 0.3-1.5 mm out of narrow distal bends in single control steps",
+    reason="known (issue 3): 0.205 mm worst here with the default 39-body wire (0.17 mm with "
+    "6 mm segments, 0.3-1.5 mm with pyramidal cones); over 400 random steps on synthetic "
+    "test/0-5 the worst is 0.43 mm (benchmarks.md, session 9)",
 )
 def test_random_actions_stay_inside_synthetic_tree(synthetic_random_run):
     worst = float(synthetic_random_run["penetration"].max())
