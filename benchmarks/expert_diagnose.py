@@ -60,6 +60,21 @@ def print_substep_loads(forces: np.ndarray, sim_cfg) -> None:
     print("     " + " ".join(f"{x:.1f}" for x in f))
 
 
+def print_joint_time_constants(model) -> None:
+    """Stiffness k, damping c and armature I of every ball joint (first dof) with c / k (the
+    joint's viscous relaxation time) and sqrt(I / k), both against a control step."""
+    import mujoco
+
+    print("joint  k (g·mm²/s²)  c (g·mm²/s)  I (g·mm²)  c/k (ms)  sqrt(I/k) (ms)")
+    for j in range(model.njnt):
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_BALL:
+            continue
+        d, k = model.jnt_dofadr[j], model.jnt_stiffness[j]
+        c, arm = model.dof_damping[d], model.dof_armature[d]
+        print(f"{j:5d} {k:13.3g} {c:12.3g} {arm:10.3g} {1e3 * c / k:9.0f} "
+              f"{1e3 * np.sqrt(arm / k):15.1f}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--dataset", default="synthetic")
@@ -73,6 +88,9 @@ def main() -> None:
     ap.add_argument("--agent-set", dest="agent_settings", action="append", default=[])
     ap.add_argument("--taper", type=float, default=None, help="override taper_length_mm (mm)")
     ap.add_argument(
+        "--joints", action="store_true", help="print the wire joints' time constants and exit"
+    )
+    ap.add_argument(
         "--loads-over",
         type=float,
         default=None,
@@ -85,6 +103,9 @@ def main() -> None:
     name = env.cases.names[args.case]
     seed = trial_seed(args.seed, name, args.target, args.trial)
     obs, info = env.reset(seed=seed, options={"case": args.case, "target": args.target})
+    if args.joints:
+        print_joint_time_constants(env._nav.sim.model)
+        return
     agent.reset(seed)
     tree = env.cases.tree(args.case)
     nodes = env._tgt.path
