@@ -45,11 +45,10 @@ def taper_override(taper_mm: float | None, wire: str = "workhorse") -> dict:
     return {"guidewire": f.name}
 
 
-def print_substep_loads(forces: np.ndarray, sim_cfg) -> None:
+def print_substep_loads(forces: np.ndarray, cap: float) -> None:
     """A control step's (substeps, n_seg) contact forces (N): is its load a sustained push or a
-    few saturated kicks? The most loaded segment's series, its substeps at the cap, and the
-    segments loaded in the step."""
-    cap = sim_cfg.force_cap_n
+    few saturated kicks? The most loaded segment's series, its substeps at the `cap` (N), and
+    the segments loaded in the step."""
     seg = int(np.minimum(forces, cap).mean(axis=0).argmax())
     f = forces[:, seg]
     loaded = np.flatnonzero(forces.max(axis=0) > 0.05)
@@ -137,7 +136,9 @@ def main() -> None:
                   f"{info['insertion_mm']:6.1f} {mode}")  # fmt: skip
         prev_mode = mode
         if args.loads_over is not None and info["wall_force_n"] > args.loads_over:
-            print_substep_loads(np.asarray(env._nav._substep_forces), env._nav.config.sim)
+            print_substep_loads(
+                np.asarray(env._nav._substep_forces), env._nav.config.sim.force_cap_n
+            )
     m = info["metrics"]
     end = "success" if m["success"] else info.get("sim_error_reason") or "timeout"
     print(f"end: {end} after {step} steps, RD {m['relative_distance']:.2f}, "

@@ -45,8 +45,9 @@ class SimConfig:
     # Elliptic friction cones. Pyramidal ones at the wire's mu = 0.05 scale each pyramid row's
     # diagA by 2 mu^2, which made the normal ~400x stiffer than solimp asks (cond(M + J'DJ)
     # ~5e8): MJX float32 went non-finite or out of the lumen in 5 of 5 random episodes, and the
-    # CPU wire reached 1.8 mm out. Elliptic: 0 of 5 in MJX, 0.52 mm worst on CPU (benchmarks.md,
-    # "Session 8": benchmarks/solver_conditioning.py --rows, mjx_episodes.py, sim_cpu.py).
+    # CPU wire reached 1.8 mm out. Elliptic (with the wire below): 0 of 5 in MJX, 0.43 mm worst
+    # on CPU (benchmarks.md, sessions 8-9: solver_conditioning.py --rows, mjx_episodes.py,
+    # sim_cpu.py).
     cone: str = "elliptic"
     # Wire discretisation (guidewire.segment_lengths).
     wire_length_mm: float = 180.0

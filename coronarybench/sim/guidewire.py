@@ -151,12 +151,13 @@ def segment_lengths(
             "wire", "bad segment sizes (need 0 < min <= fine, max <= total, growth >= 1)"
         )
     out: list[float] = []
-    length = min_mm
-    while sum(out) + length < total_mm - 1e-9:
+    length, laid = min_mm, 0.0  # laid: wire already cut, from the tip
+    while laid + length < total_mm - 1e-9:
         out.append(length)
-        cap = fine if sum(out) < fine_length_mm - 1e-9 else max_mm
+        laid += length
+        cap = fine if laid < fine_length_mm - 1e-9 else max_mm
         length = min(length * growth, cap)
-    rest = total_mm - sum(out)
+    rest = total_mm - laid
     if rest < 0.5 * min_mm and out:
         out[-1] += rest
     else:
