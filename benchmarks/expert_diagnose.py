@@ -59,6 +59,67 @@ def print_substep_loads(forces: np.ndarray, cap: float) -> None:
     print("     " + " ".join(f"{x:.1f}" for x in f))
 
 
+class ContactLog:
+    """Per-substep snapshots of the wire's loaded contacts, taken in the task's force hook.
+
+    For each contact over `min_n` N: segment, wall piece, depth, plane normal, normal force;
+    and for each such segment the true lumen penetration (mm) at 11 points along it. Two
+    pieces pushing one segment from opposite sides while the segment is barely outside the
+    true lumen is a pinch by the planes, not a load of the wall.
+    """
+
+    def __init__(self, env: CoronaryNavEnv, min_n: float = 1.0) -> None:
+        import mujoco
+
+        self._mj, self._nav, self.min_n = mujoco, env._nav, min_n
+        self.steps: list[list[tuple]] = []
+        self._hook = self._nav._sample_forces
+        self._nav._sample_forces = self._sample
+        m = self._nav.sim.model
+        piece_of_mocap = {int(mc): p for p, mc in enumerate(self._nav.sim._wall_mocap)}
+        self._piece = {  # wall geom -> local pool piece
+            g: piece_of_mocap[int(m.body_mocapid[m.geom_bodyid[g]])]
+            for g in range(m.ngeom)
+            if int(m.body_mocapid[m.geom_bodyid[g]]) in piece_of_mocap
+        }
+
+    def _sample(self) -> None:
+        self._hook()
+        nav, mj = self._nav, self._mj
+        sim, f6, rows = nav.sim, np.zeros(6), []
+        for i in range(sim.data.ncon):
+            c = sim.data.contact[i]
+            seg = max(nav._geom_seg[c.geom1], nav._geom_seg[c.geom2])
+            mj.mj_contactForce(sim.model, sim.data, i, f6)
+            if seg >= 0 and f6[0] * 1e-6 > self.min_n:
+                wall = c.geom2 if nav._geom_seg[c.geom1] >= 0 else c.geom1
+                rows.append((seg, self._piece.get(wall, -1), -c.dist, c.frame[:3].copy(),
+                             f6[0] * 1e-6))  # fmt: skip
+        start, direction = sim.segment_frames()
+        fr = np.linspace(0.0, 1.0, 11)
+        profiles = {}
+        for seg in {r[0] for r in rows}:
+            pts = start[seg] + (sim._seg_len[seg] * fr)[:, None] * direction[seg]
+            profiles[seg] = sim.case.signed_distance(pts, sim.time) + sim.scene.chain.radius
+        self.steps[-1].append((rows, profiles))
+
+    def begin_step(self) -> None:
+        self.steps = [[]]
+
+    def print_peak(self, forces: np.ndarray) -> None:
+        """The substep where the most loaded segment's force peaks: its contacts."""
+        seg = int(forces.max(axis=0).argmax())
+        k = int(forces[:, seg].argmax())
+        rows, profiles = self.steps[-1][k]
+        print(f"     substep {k}: contacts over {self.min_n:g} N")
+        for seg_i, piece, depth, normal, fn in rows:
+            print(f"       segment {seg_i} piece {piece}: depth {depth:.3f} mm, plane normal "
+                  f"{np.round(normal, 2).tolist()}, {fn:.1f} N")  # fmt: skip
+        for seg_i, prof in sorted(profiles.items()):
+            print(f"       segment {seg_i} true penetration (mm) along it: "
+                  f"{' '.join(f'{x:+.2f}' for x in prof)}")  # fmt: skip
+
+
 def print_joint_time_constants(model) -> None:
     """Stiffness k, damping c and armature I of every ball joint (first dof) with c / k (the
     joint's viscous relaxation time) and sqrt(I / k), both against a control step."""
@@ -95,6 +156,11 @@ def main() -> None:
         default=None,
         help="after a step whose wall load (N) exceeds this, its substep profile",
     )
+    ap.add_argument(
+        "--contacts",
+        action="store_true",
+        help="with --loads-over: the peak substep's contacts and true penetration",
+    )
     args = ap.parse_args()
     overrides = _overrides(tuple(args.settings)) | taper_override(args.taper)
     env = CoronaryNavEnv(dataset=args.dataset, split=args.split, **overrides)
@@ -106,6 +172,7 @@ def main() -> None:
         print_joint_time_constants(env._nav.sim.model)
         return
     agent.reset(seed)
+    log = ContactLog(env) if args.contacts else None
     tree = env.cases.tree(args.case)
     nodes = env._tgt.path
     radii = tree.radii[nodes]
@@ -121,6 +188,8 @@ def main() -> None:
     prev_mode = ""
     while not done:
         action = agent.act(obs, info)
+        if log is not None:
+            log.begin_step()
         obs, _, term, trunc, info = env.step(action)
         step += 1
         done = term or trunc
@@ -136,9 +205,10 @@ def main() -> None:
                   f"{info['insertion_mm']:6.1f} {mode}")  # fmt: skip
         prev_mode = mode
         if args.loads_over is not None and info["wall_force_n"] > args.loads_over:
-            print_substep_loads(
-                np.asarray(env._nav._substep_forces), env._nav.config.sim.force_cap_n
-            )
+            forces = np.asarray(env._nav._substep_forces)
+            print_substep_loads(forces, env._nav.config.sim.force_cap_n)
+            if log is not None:
+                log.print_peak(forces)
     m = info["metrics"]
     end = "success" if m["success"] else info.get("sim_error_reason") or "timeout"
     print(f"end: {end} after {step} steps, RD {m['relative_distance']:.2f}, "

@@ -114,6 +114,9 @@ class SimConfig:
     # Local pool: projected planes at the worst sample's true clearance (walls.place_local_
     # pieces). Off until measured beyond one traced case (benchmarks.md, "How the tip gets out").
     plane_at_clearance: bool = False
+    # Local pool: park the shallower of two neighbouring pieces whose planes pinch the wire
+    # (walls.place_local_pieces).
+    pinch_guard: bool = False
     # Contact-force metrics: substep forces are capped here before the control-step mean
     # (contact_load.control_step_load: mass-scaled inertial transients are not loads). Above
     # the tasks' wall-force error limit (2 N), so a sustained load over the limit still counts.

@@ -260,6 +260,7 @@ class MjxSim:
             self.config.park_gap_mm,
             end_fade=self.config.end_fade,
             at_clearance=self.config.plane_at_clearance,
+            pinch_guard=self.config.pinch_guard,
             xp=jnp,
         )
         ball = jnp.take_along_axis(cand, jnp.maximum(src, 0)[:, None], axis=1)[:, 0]

@@ -183,6 +183,7 @@ class CpuSim:
             self.config.park_gap_mm,
             end_fade=self.config.end_fade,
             at_clearance=self.config.plane_at_clearance,
+            pinch_guard=self.config.pinch_guard,
         )
         self.data.mocap_pos[self._wall_mocap] = pos
         self.data.mocap_quat[self._wall_mocap] = quat

@@ -216,6 +216,7 @@ def place_local_pieces(
     end_fade: tuple[float, float] = (0.3, 0.8),
     xp=np,
     at_clearance: bool = False,
+    pinch_guard: bool = False,
 ):
     """Mocap poses (P, 3), (P, 4) of the local half-space pieces for wire samples (P, S, 3).
 
@@ -233,6 +234,12 @@ def place_local_pieces(
     normal instead of through the wall point, which lies only D·sqrt(1 - (n·z)²) from it: in
     narrow bends the planes either side of a joint then closed in on the wire (a 1.7 kN pinch
     on synthetic test/1, benchmarks/containment_probe.py --substeps-at).
+    `pinch_guard`: pieces p and p + 1 are neighbours along the wire (local_pool's order). Where
+    two neighbours face each other (normals opposed) with less than the wire's diameter between
+    their planes, no pose of the wire satisfies both: the shallower of the two is parked. Such
+    pairs arise where the nearest-ball normal flips, at a bifurcation's crotch or a side
+    branch's ostium (a wire crossing it touched two balls whose normals were opposed across
+    the segment), and squeezed the wire with 200-300 N (expert_diagnose.py --contacts).
     Also returns the worst signed distance per piece (for diagnostics) and the source of each
     piece's wall (ball index along the ball axis of `centers`, -1: catheter), by which a
     caller can move the piece with the wall between placements.
@@ -260,13 +267,34 @@ def place_local_pieces(
     keep = xp.where(end_facing, xp.clip((xp.abs(nz) - lo) / (hi - lo), 0.0, 1.0), 0.0)
     n_p = n - (1.0 - keep) * nz * z
     norm = xp.linalg.norm(n_p, axis=-1, keepdims=True)
-    # A wall normal along the segment has no part across it: keep the true normal there.
-    n_p = xp.where(norm > 1e-6, n_p / xp.where(norm > 1e-6, norm, 1.0), n)
+    # A wall normal along the segment has no part across it: keep the true normal there, or,
+    # with the plane at the clearance, take any direction across (a plane across the segment
+    # at the wall ahead of a middle sample would cut the rest of the piece).
+    fallback = _perpendicular(z, xp) if at_clearance else n
+    n_p = xp.where(norm > 1e-6, n_p / xp.where(norm > 1e-6, norm, 1.0), fallback)
     if at_clearance:
         w = s[rows, k] - worst[:, None] * n_p  # sd < 0 inside: the plane D outward of the sample
     parked = (worst + wire_radius < -park_gap)[:, None]
+    if pinch_guard and p > 1:
+        parked = parked | _pinched(w, n_p, worst, wire_radius, xp)[:, None]
     pos = xp.where(parked, w + park_distance * n_p, w)
     return pos, quat_z_to(-n_p, xp), worst, source
+
+
+def _pinched(w, n, worst, wire_radius: float, xp=np):
+    """(P,) bool: the shallower piece of each neighbour pair (p, p + 1) whose planes (points w,
+    outward normals n) face each other closer than 2 · wire_radius apart."""
+    a, b = n[:-1], n[1:]
+    opposed = xp.sum(a * b, axis=-1) < -0.5
+    m = a - b  # the pair's common axis, pointing out through the plane of p
+    m = m / xp.maximum(xp.linalg.norm(m, axis=-1, keepdims=True), 1e-9)
+    gap = xp.sum((w[:-1] - w[1:]) * m, axis=-1)
+    pinch = opposed & (gap < 2.0 * wire_radius)
+    first_shallower = worst[:-1] < worst[1:]
+    none = xp.zeros((1,), dtype=bool)
+    return xp.concatenate([pinch & first_shallower, none]) | xp.concatenate(
+        [none, pinch & ~first_shallower]
+    )
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,7 @@
 """Wall maths: nearest wall of balls ∪ catheter, local piece placement, full decomposition."""
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -99,6 +101,98 @@ def test_projected_plane_at_the_true_clearance(at_clearance):
     assert inward @ direction[0] == pytest.approx(0.0, abs=1e-9)  # parallel to the segment
     height = (samples[0, 1] - pos[0]) @ inward
     assert height == pytest.approx(0.5 if at_clearance else 0.25, abs=1e-9)
+
+
+def _inward(quat) -> np.ndarray:
+    """(P, 3) the pieces' plane normals facing the lumen (their local z)."""
+    out = []
+    for q in quat:
+        m = np.zeros(9)
+        mujoco.mju_quat2Mat(m, q)
+        out.append(m.reshape(3, 3)[:, 2])
+    return np.asarray(out)
+
+
+def _plane_heights(samples, pos, quat):
+    """(P, S) height of every sample above its piece's plane."""
+    return np.einsum("psk,pk->ps", samples - pos[:, None], _inward(quat))
+
+
+@pytest.mark.parametrize("offset", [0.05, 0.0])
+def test_plane_at_clearance_leaves_an_ostium_open(offset):
+    """A 4 mm segment entering a 0.8 mm side branch at 60° from a 1.8 mm trunk, 0.45 mm inside
+    the lumen everywhere. Near the ostium its samples' nearest wall is the trunk's, ahead of
+    them (the normal along the segment). Through the wall point, the projected plane claimed
+    0.15 mm of penetration (a plane across the segment, 0.9 mm, with the segment on the branch
+    axis); at the clearance none (synthetic test/8: 300 N on such a pair)."""
+    tree = shapes.y_bifurcation(radii=(1.8, 1.8, 0.8), angle_deg=60.0)
+    a = math.radians(60.0)
+    d = np.array([math.cos(a), -math.sin(a), 0.0])  # the 0.8 mm branch's axis
+    across = np.array([math.sin(a), math.cos(a), 0.0])
+    start = np.array([30.0, 0.0, 0.0]) - 0.5 * d + offset * across
+    fr = np.linspace(0.0, 0.5, 7)
+    fractions = np.stack([fr, 0.5 + fr])  # two pieces of one segment
+    samples = start + (4.0 * fractions)[..., None] * d
+    r_wire = 0.178
+    true = lumen_signed_distance(samples.reshape(-1, 3), tree.points, tree.radii, None) + r_wire
+    assert true.max() < -0.4
+    claimed = {}
+    for at_clearance in (False, True):
+        pos, quat, _, _ = place_local_pieces(
+            samples, fractions, np.stack([d, d]), tree.points, tree.radii, tree.tangent,
+            None, r_wire, at_clearance=at_clearance,
+        )  # fmt: skip
+        claimed[at_clearance] = float((r_wire - _plane_heights(samples, pos, quat)).max())
+    assert claimed[False] > 0.1
+    assert claimed[True] == pytest.approx(true.max(), abs=1e-9)
+
+
+def _septum_pieces(pinch_guard: bool, gap: float):
+    """Two pieces of a segment along +y crossing from one ball (radius 1) to another, whose
+    centres lie either side of the segment's line (x = -/+0.3) with `gap` between them."""
+    centers = np.array([[-0.3, -1.0 - gap / 2, 0.0], [0.3, 1.0 + gap / 2, 0.0]])
+    y = np.stack([np.linspace(-1.0, -0.02, 5), np.linspace(0.02, 1.0, 5)])
+    samples = np.stack([np.zeros_like(y), y, np.zeros_like(y)], axis=-1)
+    pos, quat, worst, _ = place_local_pieces(
+        samples, np.stack([np.linspace(0, 0.49, 5), np.linspace(0.51, 1, 5)]),
+        np.array([[0.0, 1.0, 0.0]] * 2), centers, np.ones(2), np.array([[0.0, 0.0, 1.0]] * 2),
+        None, 0.178, at_clearance=True, pinch_guard=pinch_guard,
+    )  # fmt: skip
+    return _plane_heights(samples, pos, quat), worst
+
+
+def test_pinch_guard_parks_the_shallower_of_two_opposed_planes():
+    """Where the segment crosses outside between the balls, the two balls' normals are opposed
+    across it: each piece's plane claims the sample 0.25 mm deep from opposite sides (no pose
+    satisfies both: the 200-300 N squeeze of synthetic test/6). The guard parks one."""
+    heights, worst = _septum_pieces(False, gap=0.1)
+    assert np.all(heights < 0.178)  # both planes cut the wire
+    guarded, _ = _septum_pieces(True, gap=0.1)
+    kept = np.flatnonzero(guarded.min(axis=1) < 10.0)
+    assert len(kept) == 1
+    np.testing.assert_allclose(guarded[kept[0]], heights[kept[0]], atol=1e-12)
+    assert worst[kept[0]] >= worst[1 - kept[0]]
+
+
+def test_pinch_guard_keeps_a_wire_across_a_narrow_tube():
+    """A segment crossing a 0.5 mm tube diagonally touches both walls: opposed planes, but 1 mm
+    apart, room for the wire. Nothing is parked."""
+    tree = shapes.straight_tube(length_mm=20.0, radius_mm=0.5)
+    d = np.array([math.cos(0.15), math.sin(0.15), 0.0])
+    start = np.array([5.0, -0.3, 0.0])
+    fractions = np.stack([np.linspace(0.0, 0.5, 5), np.linspace(0.5, 1.0, 5)])
+    samples = start + (4.0 * fractions)[..., None] * d
+    out = []
+    for guard in (False, True):
+        pos, quat, _, _ = place_local_pieces(
+            samples, fractions, np.stack([d, d]), tree.points, tree.radii, tree.tangent,
+            None, 0.178, at_clearance=True, pinch_guard=guard,
+        )  # fmt: skip
+        out.append(_plane_heights(samples, pos, quat))
+        inward = _inward(quat)
+        assert inward[0] @ inward[1] < -0.9  # the planes face each other
+    assert out[0].min(axis=1).max() < 0.3  # both pieces near a wall
+    np.testing.assert_allclose(out[1], out[0], atol=1e-12)
 
 
 def test_local_pool_two_pieces_per_segment_at_least():
