@@ -111,12 +111,17 @@ class SimConfig:
     # at n·z 0.2-0.4 on synthetic test/5 with (0.3, 0.8)); true normals at small n·z let the
     # J-tip out in narrow distal bends (1.5 mm on test/1 with (0, 0.3)).
     end_fade: tuple[float, float] = (0.3, 0.8)
-    # Local pool: projected planes at the worst sample's true clearance (walls.place_local_
-    # pieces). Off until measured beyond one traced case (benchmarks.md, "How the tip gets out").
-    plane_at_clearance: bool = False
-    # Local pool: park the shallower of two neighbouring pieces whose planes pinch the wire
-    # (walls.place_local_pieces).
-    pinch_guard: bool = False
+    # Local pool: each projected plane at its worst sample's true clearance, not through the
+    # wall point (which lies D·sqrt(1 - (n·z)²) from the sample), and the shallower of two
+    # opposed neighbour planes that pinch the wire parked (walls.place_local_pieces). Where a
+    # segment crosses a side branch's ostium or a bifurcation's crotch, the nearest ball's
+    # normal runs along the segment or flips between neighbours: the planes squeezed the wire
+    # with 200-300 N while it was at most 0.1 mm outside (the scripted expert's wall-force
+    # errors, expert_diagnose.py --contacts). Both on: random steps on synthetic test/0-5 stay
+    # within 0.26 mm (0.43 mm before) and the 120 expert episodes of benchmarks.md session 10
+    # have no wall-force error.
+    plane_at_clearance: bool = True
+    pinch_guard: bool = True
     # Contact-force metrics: substep forces are capped here before the control-step mean
     # (contact_load.control_step_load: mass-scaled inertial transients are not loads). Above
     # the tasks' wall-force error limit (2 N), so a sustained load over the limit still counts.

@@ -228,12 +228,13 @@ def test_parity_with_cpu_mujoco_float64():
     within a few 0.01 mm).
     Tolerances: EXACT_TOL_MM = 1e-3 mm for the first EXACT_STEPS = 23 steps (free motion, then
     wall contacts in 5 steps; measured 1e-4 mm, while a wrong frame, sign or placement gives
-    > 0.1 mm within a step); there the per-segment control-step loads agree to 1e-4 (measured
-    3e-5 of the peak) and the last substep's contact force to 1e-3 (measured 2.9e-4: one
+    > 0.1 mm within a step); there the last substep's contact force and the per-segment
+    control-step loads (means of every substep's force) agree to 1e-3 (measured 2.9e-4 and,
+    with the planes at the clearance and the pinch guard, 4.3e-4 at steps 21-22: one
     substep's force is where the solvers stop; CPU MuJoCo's own moved 3e-4 between
     tolerances 1e-8 and 1e-10). PARITY_TOL_MM = 1 mm over all 50 steps: below the smallest
     lumen radius of the case (1.2 mm), so both wires stay in the same vessel at the same depth
-    (measured 0.48 mm).
+    (measured 0.48 mm; 0.14 mm with the planes at the clearance).
     """
     out = _isolated("parity", x64=True)
     div = np.asarray(out["divergence_mm"])
@@ -253,7 +254,7 @@ def test_parity_with_cpu_mujoco_float64():
     p_cpu, p_mjx = np.asarray(out["peak_cpu"]), np.asarray(out["peak_mjx"])
     assert p_cpu.shape == p_mjx.shape == (len(div) - 1, p_cpu.shape[1])
     assert p_cpu[:EXACT_STEPS].max() > 0.0  # the exact phase has wall contacts
-    np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=1e-3, atol=1e-3)
     assert div.max() < PARITY_TOL_MM
     assert max(out["pen_mjx"]) < 0.2  # MJX keeps the wire inside as CPU does
 

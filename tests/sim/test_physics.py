@@ -88,12 +88,8 @@ def test_random_actions_stay_finite_in_synthetic_tree(synthetic_random_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known (issue 3): 0.205 mm worst here with the default 39-body wire (0.17 mm with "
-    "6 mm segments, 0.3-1.5 mm with pyramidal cones); over 400 random steps on synthetic "
-    "test/0-5 the worst is 0.43 mm (benchmarks.md, session 9)",
-)
 def test_random_actions_stay_inside_synthetic_tree(synthetic_random_run):
+    """0.089 mm worst with the wall planes at the clearance and the pinch guard (0.205 mm
+    through the wall point, 0.3-1.5 mm with pyramidal cones)."""
     worst = float(synthetic_random_run["penetration"].max())
     assert worst <= 0.2, f"wire {worst:.3f} mm outside the lumen"
