@@ -118,8 +118,8 @@ class SimConfig:
     # normal runs along the segment or flips between neighbours: the planes squeezed the wire
     # with 200-300 N while it was at most 0.1 mm outside (the scripted expert's wall-force
     # errors, expert_diagnose.py --contacts). Both on: random steps on synthetic test/0-5 stay
-    # within 0.26 mm (0.43 mm before) and the 120 expert episodes of benchmarks.md session 10
-    # have no wall-force error.
+    # within 0.24 mm (0.43 mm before; held-out test/6: 0.59 mm, where one piece touches both
+    # walls) and the 120 expert episodes of benchmarks.md session 10 have no sim error.
     plane_at_clearance: bool = True
     pinch_guard: bool = True
     # Contact-force metrics: substep forces are capped here before the control-step mean
