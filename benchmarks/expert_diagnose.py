@@ -28,6 +28,7 @@ from coronarybench.agents import make_agent
 from coronarybench.agents.expert import project_on_polyline
 from coronarybench.cli.run import _overrides
 from coronarybench.eval.protocol import trial_seed
+from coronarybench.sim.contact_load import MODEL_FORCE_PER_N
 from coronarybench.sim.guidewire import load_guidewire
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
@@ -72,7 +73,7 @@ class ContactLog:
         import mujoco
 
         self._mj, self._nav, self.min_n = mujoco, env._nav, min_n
-        self.steps: list[list[tuple]] = []
+        self.substeps: list[tuple] = []  # of the current control step
         self._hook = self._nav._sample_forces
         self._nav._sample_forces = self._sample
         m = self._nav.sim.model
@@ -91,29 +92,29 @@ class ContactLog:
             c = sim.data.contact[i]
             seg = max(nav._geom_seg[c.geom1], nav._geom_seg[c.geom2])
             mj.mj_contactForce(sim.model, sim.data, i, f6)
-            if seg >= 0 and f6[0] * 1e-6 > self.min_n:
+            fn = f6[0] / MODEL_FORCE_PER_N
+            if seg >= 0 and fn > self.min_n:
                 wall = c.geom2 if nav._geom_seg[c.geom1] >= 0 else c.geom1
-                rows.append((seg, self._piece.get(wall, -1), -c.dist, c.frame[:3].copy(),
-                             f6[0] * 1e-6))  # fmt: skip
+                rows.append((seg, self._piece.get(wall, -1), -c.dist, c.frame[:3].copy(), fn))
         start, direction = sim.segment_frames()
         fr = np.linspace(0.0, 1.0, 11)
         profiles = {}
         for seg in {r[0] for r in rows}:
             pts = start[seg] + (sim._seg_len[seg] * fr)[:, None] * direction[seg]
             profiles[seg] = sim.case.signed_distance(pts, sim.time) + sim.scene.chain.radius
-        self.steps[-1].append((rows, profiles))
+        self.substeps.append((rows, profiles))
 
     def begin_step(self) -> None:
-        self.steps = [[]]
+        self.substeps = []
 
     def print_peak(self, forces: np.ndarray) -> None:
         """The substep where the most loaded segment's force peaks: its contacts."""
         seg = int(forces.max(axis=0).argmax())
         k = int(forces[:, seg].argmax())
-        rows, profiles = self.steps[-1][k]
+        rows, profiles = self.substeps[k]
         print(f"     substep {k}: contacts over {self.min_n:g} N")
         for seg_i, piece, depth, normal, fn in rows:
-            print(f"       segment {seg_i} piece {piece}: depth {depth:.3f} mm, plane normal "
+            print(f"       segment {seg_i} piece {piece}: depth {depth:.3f} mm, contact normal "
                   f"{np.round(normal, 2).tolist()}, {fn:.1f} N")  # fmt: skip
         for seg_i, prof in sorted(profiles.items()):
             print(f"       segment {seg_i} true penetration (mm) along it: "
