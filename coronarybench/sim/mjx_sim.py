@@ -49,7 +49,7 @@ from coronarybench.sim.mjx_xla import (
     mjx_model_options,
 )
 from coronarybench.sim.scene import Scene, wire_geom_segments
-from coronarybench.sim.walls import place_local_pieces, quat_z_to
+from coronarybench.sim.walls import place_local_pieces, placement_options, quat_z_to
 
 __all__ = [
     "CPU_XLA_FLAG",
@@ -257,11 +257,8 @@ class MjxSim:
             case.tangents[cand],
             catheter_at(case, t),
             self.wire_radius,
-            self.config.park_gap_mm,
-            end_fade=self.config.end_fade,
-            at_clearance=self.config.plane_at_clearance,
-            pinch_guard=self.config.pinch_guard,
             xp=jnp,
+            **placement_options(self.config),
         )
         ball = jnp.take_along_axis(cand, jnp.maximum(src, 0)[:, None], axis=1)[:, 0]
         # The catheter moves with the ostium: ball 0 (s = 0) carries the same displacement.

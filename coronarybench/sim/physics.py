@@ -9,7 +9,12 @@ import numpy as np
 from coronarybench.errors import InputError
 from coronarybench.sim.motion import displacement
 from coronarybench.sim.scene import Case, Scene
-from coronarybench.sim.walls import candidate_balls, place_local_pieces, quat_z_to
+from coronarybench.sim.walls import (
+    candidate_balls,
+    place_local_pieces,
+    placement_options,
+    quat_z_to,
+)
 
 
 class CpuSim:
@@ -180,10 +185,7 @@ class CpuSim:
             case.tangents[idx],
             cath,
             self.scene.chain.radius,
-            self.config.park_gap_mm,
-            end_fade=self.config.end_fade,
-            at_clearance=self.config.plane_at_clearance,
-            pinch_guard=self.config.pinch_guard,
+            **placement_options(self.config),
         )
         self.data.mocap_pos[self._wall_mocap] = pos
         self.data.mocap_quat[self._wall_mocap] = quat

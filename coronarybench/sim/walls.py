@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coronarybench.sim.config import SimConfig
 from coronarybench.vessels import geometry
 
 FAR = 1.0e6  # signed distance standing for "not inside this part of the lumen"
@@ -279,6 +280,16 @@ def place_local_pieces(
         parked = parked | _pinched(w, n_p, worst, wire_radius, xp)[:, None]
     pos = xp.where(parked, w + park_distance * n_p, w)
     return pos, quat_z_to(-n_p, xp), worst, source
+
+
+def placement_options(config: SimConfig) -> dict:
+    """place_local_pieces' keyword options from a SimConfig (one place for both backends)."""
+    return {
+        "park_gap": config.park_gap_mm,
+        "end_fade": config.end_fade,
+        "at_clearance": config.plane_at_clearance,
+        "pinch_guard": config.pinch_guard,
+    }
 
 
 def _pinched(w, n, worst, wire_radius: float, xp=np):
