@@ -54,9 +54,10 @@ class SimConfig:
     segment_min_mm: float = 1.0
     # 39 bodies: segments <= 4 mm within 70 mm of the tip, <= 6 mm beyond. A straight segment
     # of length l fits a bend of radius R only if its sagitta l² / 8R is below the free width
-    # 2r - d: in synthetic distal bends (r 0.7 mm, R 4-5 mm) 6 mm segments wedged, and the
-    # wedge carried 70-300 N contact forces (the scripted expert's "wall force" errors;
-    # benchmarks/expert_diagnose.py --loads-over); 4 mm ones fit (0.5 mm at R = 4). 4 mm over
+    # 2r - d: in synthetic distal bends (r 0.7 mm, R 4-5 mm) 6 mm segments do not (1.13 mm at
+    # R = 4), 4 mm ones do (0.5 mm). With 6 mm the expert had 5 "wall force" errors on test/0-6
+    # where the fine zone had none (benchmarks.md session 9; session 10 traced such 70-300 N
+    # loads to wall planes pinching a segment, plane_at_clearance below). 4 mm over
     # the whole wire is 48 bodies (MJX compile time grows with depth); the 6 mm shaft fits
     # R > 2.7 mm where r >= 1 mm. 12 mm (21 bodies) did worse in bends still.
     segment_max_mm: float = 6.0
