@@ -38,6 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from coronarybench.agents.ostium import OstiumEntry
+
 STEP_MM = 25.0 / 7.5  # insertion per control step at full speed
 ROLL_PER_STEP = np.pi / 7.5  # roll per control step at full rotation speed
 
@@ -109,6 +111,7 @@ class ExpertAgent:
         response_window: int = 6,
         response_min_rad: float = 1.0,
         response_flip: float = 0.2,
+        ostium: bool | dict[str, float] = False,
     ) -> None:
         self.lookahead_mm = lookahead_mm
         self.off_path_mm = off_path_mm
@@ -132,6 +135,10 @@ class ExpertAgent:
         self.response_window = response_window
         self.response_min_rad = response_min_rad
         self.response_flip = response_flip
+        # Side-branch entry (agents/ostium.py; off by default: it did not yet turn a failed
+        # issue-6 episode into a success, see its docstring); a dict sets its fields.
+        kw = ostium if isinstance(ostium, dict) else {}
+        self.ostium = OstiumEntry(**kw) if ostium else None
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -155,6 +162,8 @@ class ExpertAgent:
         self._bend_prev: np.ndarray | None = None
         self._roll_log: deque[tuple[float, float]] = deque(maxlen=self.response_window)
         self.mode = ""  # what the controller is doing (for traces)
+        if self.ostium is not None:
+            self.ostium.reset()
 
     def _roll_error(
         self,
@@ -200,14 +209,58 @@ class ExpertAgent:
                 self._response, self._roll_dir = float(np.sign(ratio)), 0.0
                 self._roll_log.clear()
 
-    def _roll(self, angle: float) -> float:
+    def _roll(self, angle: float, bias: float | None = None) -> float:
         """Roll command toward `angle` (+ the retry offset), holding its direction near +-pi."""
-        err = float(np.angle(np.exp(1j * (angle + self._bias))))
+        bias = self._bias if bias is None else bias
+        err = float(np.angle(np.exp(1j * (angle + bias))))
         if abs(err) > 2.5 and self._roll_dir != 0.0:
             err = self._roll_dir * abs(err)  # either way is as far: keep turning the same way
         self._roll_dir = float(np.sign(err))
         gain = self._response * self.roll_gain
         return float(np.clip(gain * err / ROLL_PER_STEP, -1, 1))
+
+    def _enter_branch(
+        self,
+        info: dict[str, Any],
+        path: np.ndarray,
+        tip: np.ndarray,
+        s: float,
+        dist: float,
+    ) -> np.ndarray | None:
+        """The action of a side-branch entry in progress (agents/ostium.py), else None."""
+        ost, radii = self.ostium, info.get("path_radii")
+        if ost is None or radii is None or self._phase not in ("adv", "slow"):
+            return None
+        if ost.s_j is None:
+            ost.s_j = ost.next_take_off(path, np.asarray(radii), s)
+            if ost.s_j is None:
+                return None
+        # Aim at the branch's own direction beyond the take-off, not at a look-ahead point, and
+        # measure the J-tip's bend against the wire just behind it: over a 6 mm chord the
+        # parent's curvature adds a bend of its own that swings with the wire's position.
+        wire = np.asarray(info["wire_points"])
+        shaft = point_back(wire, 2.5) - point_back(wire, 4.5)
+        shaft /= max(np.linalg.norm(shaft), 1e-9)
+        d = np.asarray(info["tip_direction"])
+        bend = d - shaft * (d @ shaft)
+        ahead = point_at(path, ost.s_j + 3.0) - point_at(path, ost.s_j)
+        branch = ahead - shaft * (ahead @ shaft)
+        aim = 0.0
+        if np.linalg.norm(bend) > 1e-3 and np.linalg.norm(branch) > 1e-6:
+            aim = float(np.arctan2(np.cross(bend, branch) @ shaft, bend @ branch))
+        speed = ost.step(path, np.asarray(radii), tip, s, dist, aim)
+        # The watchdog starts afresh once the path follower takes over again.
+        self._best, self._since_best, self._rem_min, self._slack_ref = np.inf, 0, np.inf, np.inf
+        if speed is None:
+            return None
+        roll = self._roll(aim, 0.0)
+        force = float(info.get("wall_force_n", 0.0))
+        if force > self.back_force_n:
+            speed = min(speed, -0.3)
+        elif force > self.ease_force_n:
+            speed = min(speed, 0.1)
+        self.mode = f"ostium s{ost.s_j:.0f} {ost.phase} a{aim:+.1f} try{ost.tries}"
+        return np.array([speed, roll], dtype=np.float32)
 
     def _fail(self, s: float) -> None:
         """A failed try: pull back `pull_mm` along the path, then roll in place, then re-approach
@@ -262,6 +315,9 @@ class ExpertAgent:
         if s >= total - 1e-6 and np.linalg.norm(tip - path[-1]) > 1.0:  # past the target
             self.mode = "overshoot"
             return np.array([-0.3, roll], dtype=np.float32)
+        entering = self._enter_branch(info, path, tip, s, dist)
+        if entering is not None:
+            return entering
         if self._phase in ("adv", "slow") and (off or buckled or self._since_best > self.patience):
             self._fail(s)
         if self._phase == "adv" and s > self._retry_s + 2 * self.lookahead_mm:

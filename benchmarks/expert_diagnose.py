@@ -4,6 +4,8 @@
     .venv/bin/python benchmarks/expert_diagnose.py --case 1 --target 2 --set sim_insertion_kv=1e4 \
         --agent-set patience=8 --every 5
     .venv/bin/python benchmarks/expert_diagnose.py --case 19 --target 0 --taper 0  # step wire
+    .venv/bin/python benchmarks/expert_diagnose.py --case 2 --target 0 --agent-set ostium=1 \
+        --ostium --set motion=static     # side-branch entry: where the J-tip is at the ostium
 
 Seeds as in `coronarybench run` (protocol.trial_seed of the case name, target, trial). One line
 per step: action, tip arclength s along the planned path, tip distance to the path, lumen
@@ -25,12 +27,27 @@ import time
 import numpy as np
 
 from coronarybench.agents import make_agent
-from coronarybench.agents.expert import project_on_polyline
+from coronarybench.agents.expert import point_back, project_on_polyline
+from coronarybench.agents.ostium import ostium_axes, ostium_frame
 from coronarybench.cli.run import _overrides
 from coronarybench.eval.protocol import trial_seed
 from coronarybench.sim.contact_load import MODEL_FORCE_PER_N
 from coronarybench.sim.guidewire import load_guidewire
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+
+def print_ostium_frame(info: dict, s_j: float) -> None:
+    """The tip, and the wire 3 and 8 mm behind it, in the take-off's frame (agents/ostium.py:
+    along the parent past the junction, off its axis toward the branch), and the tip
+    direction's part toward the branch side."""
+    path, wire = np.asarray(info["planned_path"]), np.asarray(info["wire_points"])
+    pts = np.stack([wire[-1], point_back(wire, 3.0), point_back(wire, 8.0)])
+    (par, side), (_, side3), (_, side8) = ostium_frame(path, s_j, pts)
+    tip_side = float(ostium_axes(path, s_j)[2] @ np.asarray(info["tip_direction"]))
+    print(
+        f"     take-off s {s_j:.1f}: tip along {par:+.2f} toward branch {side:+.2f} | "
+        f"3 mm back {side3:+.2f} 8 mm back {side8:+.2f} | tip direction {tip_side:+.2f}"
+    )
 
 
 def taper_override(taper_mm: float | None, wire: str = "workhorse") -> dict:
@@ -158,6 +175,11 @@ def main() -> None:
         help="after a step whose wall load (N) exceeds this, its substep profile",
     )
     ap.add_argument(
+        "--ostium",
+        action="store_true",
+        help="with --agent-set ostium=1: the wire's offsets toward the ostium at a take-off",
+    )
+    ap.add_argument(
         "--contacts",
         action="store_true",
         help="with --loads-over: the peak substep's contacts and true penetration",
@@ -204,6 +226,8 @@ def main() -> None:
                   f"{info['remaining_path_mm']:6.1f} {int(info['on_path'])} "
                   f"{info['wall_force_n']:5.2f} {env._forces[1]:4.2f} {pen:+.2f} "
                   f"{info['insertion_mm']:6.1f} {mode}")  # fmt: skip
+            if args.ostium and getattr(agent, "ostium", None) and agent.ostium.s_j is not None:
+                print_ostium_frame(info, agent.ostium.s_j)
         prev_mode = mode
         if args.loads_over is not None and info["wall_force_n"] > args.loads_over:
             forces = np.asarray(env._nav._substep_forces)

@@ -3,6 +3,8 @@
     .venv/bin/python benchmarks/expert_eval.py                                # short shapes, static
     .venv/bin/python benchmarks/expert_eval.py --dataset synthetic --cases 2 --targets 5 \
         --motion cardiac
+    .venv/bin/python benchmarks/expert_eval.py --dataset synthetic --case-list 2,16,19 \
+        --targets 3 --motion cardiac --agent-set ostium=1     # expert options (agents/expert.py)
 
 One trial per (case, target) unless --trials; seeds as in `coronarybench run`.
 """
@@ -16,6 +18,7 @@ from collections import defaultdict
 import numpy as np
 
 from coronarybench.agents import make_agent
+from coronarybench.cli.run import _overrides
 from coronarybench.eval.protocol import Protocol, evaluate
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
@@ -30,6 +33,8 @@ def main() -> None:
     ap.add_argument("--motion", default="static", choices=["static", "cardiac"])
     ap.add_argument("--max-steps", type=int, default=400)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--case-list", default=None, help="comma-separated case indices (not --cases)")
+    ap.add_argument("--agent-set", action="append", default=[], help="expert option key=value")
     args = ap.parse_args()
     env = CoronaryNavEnv(
         dataset=args.dataset,
@@ -39,13 +44,20 @@ def main() -> None:
         max_steps=args.max_steps,
     )
     names = env.cases.names
-    proto = Protocol(list(range(len(names))), list(range(args.targets)), args.trials, args.seed)
+    cases = list(range(len(names)))
+    if args.case_list:
+        cases = [int(c) for c in args.case_list.split(",")]
+    proto = Protocol(cases, list(range(args.targets)), args.trials, args.seed)
     rows: dict[str, list] = defaultdict(list)
     t0 = time.perf_counter()
-    episodes = evaluate(env, make_agent("expert"), proto, names)
+    agent = make_agent("expert", **_overrides(tuple(args.agent_set)))
+    episodes = evaluate(env, agent, proto, names)
     for e in episodes:
         rows[e.case].append(e)
-    print(f"motion {args.motion}, {args.targets} targets x {args.trials} trials, seed {args.seed}")
+    print(
+        f"motion {args.motion}, {args.targets} targets x {args.trials} trials, seed {args.seed}, "
+        f"expert options {args.agent_set or 'default'}"
+    )
     print("| case | episodes | success | sim errors | RD (failures) | T (s, successes) |")
     print("|---|---:|---:|---:|---:|---:|")
     for case, eps in rows.items():

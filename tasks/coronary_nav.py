@@ -213,6 +213,7 @@ class CoronaryNavEnv(gym.Env):
             "wire_points": wire,
             "target": centers[tgt.node].copy(),
             "planned_path": centers[tgt.path],
+            "path_radii": nav.tree.radii[tgt.path],  # lumen radius at each planned-path node
             "remaining_path_mm": float(rem),
             "on_path": bool(tgt.on_path[seg]),
             "time_s": nav.sim.time,

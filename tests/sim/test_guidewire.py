@@ -30,7 +30,9 @@ def test_shipped_specs_load_and_are_in_range():
         assert w.diameter_mm == pytest.approx(0.356)
         assert 5e-5 <= w.shaft_ei_nm2 <= 1.2e-4
         assert 100.0 <= w.shaft_ei_nm2 / w.tip_ei_nm2 <= 1000.0
-        assert 20.0 <= w.j_angle_deg <= 45.0 and 2.0 <= w.j_length_mm <= 3.0
+        # Operators' tip shapes: 30-45 deg over 2-3 mm, up to 60 deg over about the parent's
+        # diameter (4 mm) for side branches (workhorse-sb).
+        assert 20.0 <= w.j_angle_deg <= 60.0 and 2.0 <= w.j_length_mm <= 4.0
         assert w.source
 
 
