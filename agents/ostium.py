@@ -121,15 +121,16 @@ class OstiumEntry:
         assert self.s_j is not None
         s_j = self.s_j
         cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-        p_j, u_p, _ = ostium_axes(path, s_j)
         # The branch's lumen begins about a parent radius past the junction node (which lies on
         # the parent's axis); it is entered `enter_mm` beyond that.
         s_in = s_j + self.r_parent + self.enter_mm
         r_b = float(np.interp(s_in, cum, radii))
         if s > s_in and dist < r_b:
             return self._finish()
-        along = float((tip - p_j) @ u_p)  # past the junction, along the parent
-        in_mouth = s > s_j + 0.5 * self.r_parent and dist < r_b
+        along, side = ostium_frame(path, s_j, tip)[0]  # past the junction; toward the branch
+        # In the branch's mouth: past the parent's wall line, near the branch's axis (close to
+        # the ostium: farther on, the parent itself may bend across that line).
+        in_mouth = side > self.r_parent - 0.1 and dist < r_b and along < self.r_parent + 2.0
         if in_mouth:
             self.phase = "approach"
             return self.enter_speed
