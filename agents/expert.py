@@ -135,8 +135,9 @@ class ExpertAgent:
         self.response_window = response_window
         self.response_min_rad = response_min_rad
         self.response_flip = response_flip
-        # Side-branch entry (agents/ostium.py; off by default: it did not yet turn a failed
-        # issue-6 episode into a success, see its docstring); a dict sets its fields.
+        # Side-branch entry (agents/ostium.py); a dict sets its fields. Off by default: it
+        # needs the side-branch tip shape (guidewire workhorse-sb: 74 % vs 69 % on the 120
+        # issue-6 episodes), which is not the task's wire yet (benchmarks.md, session 11).
         kw = ostium if isinstance(ostium, dict) else {}
         self.ostium = OstiumEntry(**kw) if ostium else None
         self.reset()

@@ -1,28 +1,25 @@
-"""Side-branch entry for the scripted expert: stop at the ostium, aim the J-tip, then push.
+"""Side-branch entry for the scripted expert: aim the J-tip at the ostium, overshoot, pull back.
 
-At a take-off into a narrow side branch (synthetic test/2: from r 1.9 mm into r 0.87 mm at
-64 deg) the following controller of `expert.py` reached the ostium again and again, but its
-J-tip, still turning, was past the opening before it pointed in (benchmarks/expert_diagnose.py
---case 2 --target 0). An operator instead stops with the tip at the ostium, turns the wire
-until the tip points into the branch, and only then advances slowly. `OstiumEntry` does that:
+At a take-off into a narrow side branch (synthetic test/2 target 0: from r 1.9 mm into r 0.87 mm
+at 64 deg) the path follower of `expert.py` reached the ostium again and again and passed it.
+`benchmarks/expert_diagnose.py --case 2 --target 0 --agent-set ostium=1 --ostium` shows why:
+the J-tip carries no load and translates with the shaft, which crosses the parent diagonally
+from its far wall, so at the ostium the tip is a median 1.0 mm off the parent's axis toward
+the branch (static vessel; the wall, and the opening, are at 1.9 mm) even with the bend aimed
+at the branch. The shipped 30 deg / 2.5 mm J reaches 0.64 mm off the shaft's line; shaped
+60 deg over 4 mm (`workhorse-sb`), 1.5 mm median. With that shape an operator's manoeuvre
+enters:
 
-- approach: slow down over the last `approach_mm` before the take-off; hold the insertion
-  once the tip is within `hold_mm` of it until the bend points into the branch (within
-  `aim_rad`), for `hold_steps` at most;
-- enter: advance at `enter_speed` while keeping the aim;
-- missed (the tip went on down the parent vessel, or up the branch's far wall): pull back
-  `pull_mm` before the take-off and try again, with a roll offset that alternates side;
-- entered: the tip is `enter_mm` into the branch and within its lumen; control goes back to
-  the path follower. After `max_tries` misses the take-off is left to the path follower.
-
-Status (session 11): opt-in (`make_agent("expert", ostium=True)`), not the default. The aim
-works (on test/2 target 0 the bend points into the branch within 0.1 rad at the take-off) but
-the tip still does not enter: the J-tip carries no contact load and translates with the shaft,
-1.0-1.5 mm off the parent's axis toward the ostium while the wall (and the ostium) is at
-1.9 mm, because the shaft crosses the parent diagonally from the far wall (8 mm behind the
-tip). It fails the same in a static vessel, and with a 45 deg / 4 mm or 60 deg / 3 mm J
-(scratch probes of the lateral offsets; numbers in benchmarks.md, "Session 11"). On 9 failed
-episodes of test/2, 16 and 19 it turned none into a success.
+- approach: slow down over the last `approach_mm` before the take-off while rolling the bend
+  toward the branch; hold the insertion within `hold_mm` of it until aimed (within `aim_rad`),
+  for `hold_steps` at most;
+- missed (the tip went on down the parent): go on to `over_mm` past the junction, then pull
+  back slowly with the bend still toward the branch: the tip rides the parent's wall on the
+  branch side and drops into the opening as it passes; back `pull_mm` before the take-off
+  without that, approach again;
+- in the mouth (past the parent's wall line, near the branch's axis): push at `enter_speed`;
+- entered (`enter_mm` beyond the mouth, within the branch's lumen): control goes back to the
+  path follower. After `max_tries` misses the take-off is left to the path follower.
 """
 
 from __future__ import annotations
