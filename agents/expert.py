@@ -39,37 +39,12 @@ from typing import Any
 import numpy as np
 
 from coronarybench.agents.ostium import OstiumEntry
+from coronarybench.agents.polyline import point_at, point_back, project_on_polyline
+
+__all__ = ["ExpertAgent", "point_at", "point_back", "project_on_polyline"]
 
 STEP_MM = 25.0 / 7.5  # insertion per control step at full speed
 ROLL_PER_STEP = np.pi / 7.5  # roll per control step at full rotation speed
-
-
-def project_on_polyline(path: np.ndarray, q: np.ndarray) -> tuple[float, float]:
-    """(arclength along `path` of the point nearest q, distance of q to the path)."""
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    den = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    t = np.clip(np.sum((q - a) * ab, axis=1) / den, 0.0, 1.0)
-    d = np.linalg.norm(a + t[:, None] * ab - q, axis=1)
-    i = int(np.argmin(d))
-    s = np.concatenate([[0.0], np.cumsum(np.sqrt(den))])
-    return float(s[i] + t[i] * np.sqrt(den[i])), float(d[i])
-
-
-def point_at(path: np.ndarray, s: float) -> np.ndarray:
-    """The point at arclength s along `path` (clipped to its ends)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = float(np.clip(s, 0.0, cum[-1]))
-    return np.stack([np.interp(s, cum, path[:, k]) for k in range(3)])
-
-
-def point_back(wire: np.ndarray, back_mm: float) -> np.ndarray:
-    """The wire point `back_mm` proximal of the tip (wire points run proximal -> distal)."""
-    rev = wire[::-1]
-    seg = np.linalg.norm(np.diff(rev, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    return np.stack([np.interp(back_mm, cum, rev[:, k]) for k in range(3)])
 
 
 def shaft_and_bend(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:

@@ -7,7 +7,7 @@ the J-tip carries no load and translates with the shaft, which crosses the paren
 from its far wall, so at the ostium the tip is a median 1.0 mm off the parent's axis toward
 the branch (static vessel; the wall, and the opening, are at 1.9 mm) even with the bend aimed
 at the branch. The shipped 30 deg / 2.5 mm J reaches 0.64 mm off the shaft's line; shaped
-60 deg over 4 mm (`workhorse-sb`), 1.5 mm median. With that shape an operator's manoeuvre
+60 deg over 4 mm (`workhorse-sb`), 1.56 mm median. With that shape an operator's manoeuvre
 enters:
 
 - approach: slow down over the last `approach_mm` before the take-off while rolling the bend
@@ -28,6 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coronarybench.agents.polyline import point_at, points_at, project_on_polyline
+from coronarybench.vessels.curves import arclength
+
 
 def take_offs(
     path: np.ndarray,
@@ -40,30 +43,25 @@ def take_offs(
     nodes where the direction over the `span_mm` after differs by more than `min_turn_rad`
     from the one over the `span_mm` before, and the lumen radius drops below `max_ratio` of
     the parent's (a bend of one vessel keeps its radius)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arclength(path)
+    idx = np.flatnonzero((s >= span_mm) & (s <= s[-1] - span_mm))
+    a = path[idx] - points_at(path, s[idx] - span_mm)
+    b = points_at(path, s[idx] + span_mm) - path[idx]
+    cos = np.sum(a * b, 1) / np.maximum(
+        np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-12
+    )
+    turn = np.arccos(np.clip(cos, -1.0, 1.0))
+    r_in = np.interp(s[idx] - span_mm, s, radii)
+    r_out = np.interp(s[idx] + span_mm, s, radii)
     out: list[tuple[float, float, float]] = []  # (arclength, radius before, turn)
-    for i in range(1, len(path) - 1):
-        if s[i] < span_mm or s[i] > s[-1] - span_mm:
+    for k in np.flatnonzero((turn > min_turn_rad) & (r_out < max_ratio * r_in)):
+        here = (float(s[idx[k]]), float(r_in[k]), float(turn[k]))
+        if out and here[0] - out[-1][0] < span_mm:  # one take-off, several sharp nodes:
+            if here[2] > out[-1][2]:  # keep the sharpest (the junction itself)
+                out[-1] = (here[0], max(here[1], out[-1][1]), here[2])
             continue
-        a = path[i] - _at(path, s, s[i] - span_mm)
-        b = _at(path, s, s[i] + span_mm) - path[i]
-        cos = a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
-        turn = float(np.arccos(np.clip(cos, -1.0, 1.0)))
-        r_in = float(np.interp(s[i] - span_mm, s, radii))
-        r_out = float(np.interp(s[i] + span_mm, s, radii))
-        if turn > min_turn_rad and r_out < max_ratio * r_in:
-            if out and s[i] - out[-1][0] < span_mm:  # one take-off, several sharp nodes:
-                if turn > out[-1][2]:  # keep the sharpest (the junction itself)
-                    out[-1] = (float(s[i]), max(r_in, out[-1][1]), turn)
-                continue
-            out.append((float(s[i]), r_in, turn))
-    return [(a, r) for a, r, _ in out]
-
-
-def _at(path: np.ndarray, s: np.ndarray, x: float) -> np.ndarray:
-    x = float(np.clip(x, 0.0, s[-1]))
-    return np.stack([np.interp(x, s, path[:, k]) for k in range(3)])
+        out.append(here)
+    return [(x, r) for x, r, _ in out]
 
 
 @dataclass
@@ -117,11 +115,10 @@ class OstiumEntry:
         branch: `aim_error` rad away now), None once entered or given up."""
         assert self.s_j is not None
         s_j = self.s_j
-        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         # The branch's lumen begins about a parent radius past the junction node (which lies on
         # the parent's axis); it is entered `enter_mm` beyond that.
         s_in = s_j + self.r_parent + self.enter_mm
-        r_b = float(np.interp(s_in, cum, radii))
+        r_b = float(np.interp(s_in, arclength(path), radii))
         if s > s_in and dist < r_b:
             return self._finish()
         along, side = ostium_frame(path, s_j, tip)[0]  # past the junction; toward the branch
@@ -163,13 +160,9 @@ class OstiumEntry:
 def ostium_axes(path: np.ndarray, s_j: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(junction point, the parent's direction there, the unit direction across the parent
     toward the branch) of the take-off at arclength `s_j`."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    p_j = _at(path, cum, s_j)
-    u_p = p_j - _at(path, cum, s_j - 2.0)
-    u_p /= max(np.linalg.norm(u_p), 1e-9)
-    u_b = _at(path, cum, s_j + 4.0) - p_j
-    side = u_b - u_p * (u_b @ u_p)
+    before, p_j, beyond = points_at(path, np.array([s_j - 2.0, s_j, s_j + 4.0]))
+    u_p = (p_j - before) / max(np.linalg.norm(p_j - before), 1e-9)
+    side = (beyond - p_j) - u_p * ((beyond - p_j) @ u_p)
     return p_j, u_p, side / max(np.linalg.norm(side), 1e-9)
 
 
@@ -178,14 +171,9 @@ def ostium_frame(path: np.ndarray, s_j: float, points: np.ndarray) -> np.ndarray
     off the parent's axis toward the branch side). The branch's wall, and its ostium, lie at
     a parent radius toward the branch side (for traces: benchmarks/expert_diagnose.py)."""
     p_j, u_p, side = ostium_axes(path, s_j)
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    parent = path[: int(np.searchsorted(cum, s_j)) + 1]
-    a, b = parent[:-1], parent[1:]
-    ab = b - a
+    parent = path[: int(np.searchsorted(arclength(path), s_j)) + 1]
     out = []
     for q in np.atleast_2d(points):
-        t = np.clip(np.sum((q - a) * ab, 1) / np.maximum(np.sum(ab * ab, 1), 1e-12), 0, 1)
-        foot = a + t[:, None] * ab
-        axis = foot[int(np.argmin(np.linalg.norm(foot - q, axis=1)))]
+        axis = point_at(parent, project_on_polyline(parent, q)[0])
         out.append(((q - p_j) @ u_p, (q - axis) @ side))
     return np.asarray(out)

@@ -36,10 +36,10 @@ from coronarybench.sim.guidewire import load_guidewire
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
 
-def print_ostium_frame(info: dict, s_j: float) -> None:
+def print_ostium_frame(info: dict, s_j: float) -> float:
     """The tip, and the wire 3 and 8 mm behind it, in the take-off's frame (agents/ostium.py:
     along the parent past the junction, off its axis toward the branch), and the tip
-    direction's part toward the branch side."""
+    direction's part toward the branch side. Returns the tip's (along, toward branch)."""
     path, wire = np.asarray(info["planned_path"]), np.asarray(info["wire_points"])
     pts = np.stack([wire[-1], point_back(wire, 3.0), point_back(wire, 8.0)])
     (par, side), (_, side3), (_, side8) = ostium_frame(path, s_j, pts)
@@ -48,6 +48,7 @@ def print_ostium_frame(info: dict, s_j: float) -> None:
         f"     take-off s {s_j:.1f}: tip along {par:+.2f} toward branch {side:+.2f} | "
         f"3 mm back {side3:+.2f} 8 mm back {side8:+.2f} | tip direction {tip_side:+.2f}"
     )
+    return par, side
 
 
 def taper_override(taper_mm: float | None, wire: str = "workhorse") -> dict:
@@ -209,6 +210,7 @@ def main() -> None:
     t0 = time.perf_counter()
     step, done = 0, False
     prev_mode = ""
+    at_ostium: list[float] = []  # the tip's offset toward the branch near a take-off (mm)
     while not done:
         action = agent.act(obs, info)
         if log is not None:
@@ -227,13 +229,19 @@ def main() -> None:
                   f"{info['wall_force_n']:5.2f} {env._forces[1]:4.2f} {pen:+.2f} "
                   f"{info['insertion_mm']:6.1f} {mode}")  # fmt: skip
             if args.ostium and getattr(agent, "ostium", None) and agent.ostium.s_j is not None:
-                print_ostium_frame(info, agent.ostium.s_j)
+                par, side = print_ostium_frame(info, agent.ostium.s_j)
+                if -1.0 < par < 2.0:  # at the opening (it spans about 0..+2 mm along)
+                    at_ostium.append(side)
         prev_mode = mode
         if args.loads_over is not None and info["wall_force_n"] > args.loads_over:
             forces = np.asarray(env._nav._substep_forces)
             print_substep_loads(forces, env._nav.config.sim.force_cap_n)
             if log is not None:
                 log.print_peak(forces)
+    if at_ostium:
+        med, top = np.median(at_ostium), max(at_ostium)
+        print(f"tip toward the branch over {len(at_ostium)} printed steps within -1..+2 mm of "
+              f"a take-off: median {med:.2f} mm, max {top:.2f} mm")  # fmt: skip
     m = info["metrics"]
     end = "success" if m["success"] else info.get("sim_error_reason") or "timeout"
     print(f"end: {end} after {step} steps, RD {m['relative_distance']:.2f}, "

@@ -89,6 +89,6 @@ def test_ostium_frame_measures_offsets_toward_the_branch():
     path, radii = _branch_path(60.0, 0.9)
     ((s_j, _),) = take_offs(path, radii)
     pts = np.array([[18.0, 1.5, 0.0], [18.0, -1.0, 0.3], [21.0, 0.0, 0.0]])
-    np.testing.assert_allclose(
-        ostium_frame(path, s_j, pts), [[-2, 1.5], [-2, -1], [1, 0]], atol=0.6
-    )
+    # Along x from the junction (at x = s_j), across toward +y (the branch's side).
+    expected = [[18.0 - s_j, 1.5], [18.0 - s_j, -1.0], [21.0 - s_j, 0.0]]
+    np.testing.assert_allclose(ostium_frame(path, s_j, pts), expected, atol=1e-9)
