@@ -6,6 +6,8 @@ piece's plane, and the piece's contacts with their forces.
     .venv/bin/python benchmarks/containment_probe.py synthetic:test/5 [--steps 400] [--over 0.3]
     .venv/bin/python benchmarks/containment_probe.py synthetic:test/1 --steps 40 --substeps-at 39
         # and every substep of control step 39: how the worst point got out
+    .venv/bin/python benchmarks/containment_probe.py synthetic:test/6 --set geodesic_reach_mm=0
+        # with a SimConfig override (and --wire NAME for another guidewire)
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import itertools
 
 import mujoco
 import numpy as np
+from sim_cpu import parse_settings
 
 from coronarybench.datasets import load_tree
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire, make_case
@@ -130,9 +133,11 @@ def main() -> None:
     ap.add_argument("--over", type=float, default=0.3, help="dump steps beyond this (mm)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--substeps-at", type=int, default=-1, help="trace this control step")
+    ap.add_argument("--wire", default="workhorse")
+    ap.add_argument("--set", action="append", default=[], help="SimConfig field=value (repeatable)")
     args = ap.parse_args()
-    config, motion = SimConfig(), MotionSpec()
-    free = build_scene(None, load_guidewire("workhorse"), motion, config)
+    config, motion = SimConfig(**parse_settings(args.set)), MotionSpec()
+    free = build_scene(None, load_guidewire(args.wire), motion, config)
     tree = shapes.SHAPES[args.case]() if args.case in shapes.SHAPES else load_tree(args.case)
     sim = CpuSim(free, case=make_case(tree, motion, config))
     rng = np.random.default_rng(args.seed)  # the same draws as sim_cpu.run

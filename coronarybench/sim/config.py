@@ -123,6 +123,14 @@ class SimConfig:
     # walls) and the 120 expert episodes of benchmarks.md session 10 have no sim error.
     plane_at_clearance: bool = True
     pinch_guard: bool = True
+    # Local pool: each piece takes its wall from the balls within this distance along the tree
+    # of an anchor ball found by walking the wire from the ostium (sim/neighbours.py), at most
+    # `geodesic_count` of them; 0 = the `candidates` nearest balls in space. With the nearest
+    # in space, a wire pushed against the septum between two daughter vessels past a
+    # bifurcation met one plane from each; the pinch guard parked one and the wire went
+    # through (synthetic test/6: 0.59 mm out, 0.41 mm with the walk).
+    geodesic_reach_mm: float = 8.0
+    geodesic_count: int = 64
     # Contact-force metrics: substep forces are capped here before the control-step mean
     # (contact_load.control_step_load: mass-scaled inertial transients are not loads). Above
     # the tasks' wall-force error limit (2 N), so a sustained load over the limit still counts.

@@ -50,6 +50,8 @@ class CaseBank:
     cath_axis: jax.Array  # (C, 3)
     cath_radius: jax.Array  # (C,)
     cath_length: jax.Array  # (C,)
+    # (C, N, L) int32 geodesic neighbourhoods (SimConfig.geodesic_reach_mm; L = 1: unused)
+    neighbours: jax.Array
 
     @property
     def n_cases(self) -> int:
@@ -115,6 +117,9 @@ def case_bank(cases: list[Case], max_nodes: int | None = None, dtype: Any = None
             "cath_axis": np.asarray(c.catheter.axis),
             "cath_radius": np.float64(c.catheter.radius),
             "cath_length": np.float64(c.catheter.length),
+            "neighbours": np.zeros((n, 1), dtype=np.int32)
+            if c.neighbours is None
+            else np.concatenate([c.neighbours, np.zeros((pad, c.neighbours.shape[1]), int)]),
         }
         for key, v in entry.items():
             rows.setdefault(key, []).append(v)
@@ -126,7 +131,7 @@ def case_bank(cases: list[Case], max_nodes: int | None = None, dtype: Any = None
         a = np.stack(rows[key])
         if a.dtype == bool:
             return jnp.asarray(a)
-        if key in ("parent", "n_nodes"):
+        if key in ("parent", "n_nodes", "neighbours"):
             return jnp.asarray(a, dtype=jnp.int32)
         return jnp.asarray(a, dtype=dtype)
 

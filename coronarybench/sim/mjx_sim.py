@@ -48,6 +48,7 @@ from coronarybench.sim.mjx_xla import (
     cpu_xla_flags,
     mjx_model_options,
 )
+from coronarybench.sim.neighbours import walk_anchor
 from coronarybench.sim.scene import Scene, wire_geom_segments
 from coronarybench.sim.walls import place_local_pieces, placement_options, quat_z_to
 
@@ -231,18 +232,21 @@ class MjxSim:
         """Local pieces for the wire pose `frames` = (start, direction) at time t.
 
         Returns (pos (P, 3), quat (P, 4), source ball (P,), candidates (P, K)); candidates are
-        recomputed from all balls where `refresh` (CpuSim._place_walls).
+        recomputed where `refresh` (CpuSim._place_walls).
         """
         s = self._s
         start, direction = frames
         seg = s.segment
         along = jnp.asarray(s.fractions * s.seg_len[seg][:, None], self.dtype)
         samples = start[seg][:, None, :] + along[..., None] * direction[seg][:, None, :]
-        k = min(self.n_candidates, case.centers.shape[0])
+        k = self._n_cand(case)
 
         def new_candidates() -> jax.Array:
             mid = samples[:, samples.shape[1] // 2]
             c = centers_at(case, t)
+            if self.config.geodesic_reach_mm > 0.0:  # CpuSim._place_walls
+                anchors = walk_anchor(mid, c, case.radii, case.neighbours, jnp)
+                return case.neighbours[anchors].astype(jnp.int32)
             dist = jnp.linalg.norm(mid[:, None, :] - c[None], axis=-1) - case.radii[None]
             dist = jnp.where(case.node_valid[None], dist, jnp.inf)
             return jax.lax.top_k(-dist, k)[1].astype(jnp.int32)
@@ -264,6 +268,12 @@ class MjxSim:
         # The catheter moves with the ostium: ball 0 (s = 0) carries the same displacement.
         src = jnp.where(src < 0, 0, ball).astype(jnp.int32)
         return pos, quat, src, cand
+
+    def _n_cand(self, bank: CaseBank) -> int:
+        """Candidate balls per piece: the geodesic neighbourhood's size, or `candidates`."""
+        if self.config.geodesic_reach_mm > 0.0:
+            return int(bank.neighbours.shape[-1])
+        return min(self.n_candidates, bank.max_nodes)
 
     def _at(self, case: CaseBank, d, t: jax.Array):
         """(model, data) with the catheter where the ostium is at time t.
@@ -323,7 +333,7 @@ class MjxSim:
     def _reset(self, bank: CaseBank, case: jax.Array, roll: jax.Array) -> SimState:
         case = jnp.asarray(case, jnp.int32)
         arrays = bank.case(case)
-        p, k = self.n_pieces, min(self.n_candidates, bank.max_nodes)
+        p, k = self.n_pieces, self._n_cand(bank)
         t0 = jnp.zeros((), self.dtype)
         state = SimState(
             data=self._d0,

@@ -8,6 +8,7 @@ import numpy as np
 
 from coronarybench.errors import InputError
 from coronarybench.sim.motion import displacement
+from coronarybench.sim.neighbours import walk_anchor
 from coronarybench.sim.scene import Case, Scene
 from coronarybench.sim.walls import (
     candidate_balls,
@@ -95,6 +96,7 @@ class CpuSim:
     def reset(self) -> None:
         self._mj.mj_resetData(self.model, self.data)
         self._cand = None
+        self._anchor: np.ndarray | None = None
         self._place_walls(0.0)
         self._mj.mj_forward(self.model, self.data)
         self.data.warning[self._mj.mjtWarning.mjWARN_BADQACC].number = 0
@@ -171,7 +173,13 @@ class CpuSim:
         samples = start[seg][:, None, :] + along[..., None] * direction[seg][:, None, :]
         if self._cand is None or self._since_refresh >= self._refresh:
             mid = samples[:, samples.shape[1] // 2]
-            self._cand = candidate_balls(mid, case.centers_at(t), case.radii, self._n_candidates)
+            if case.neighbours is None:
+                self._cand = candidate_balls(
+                    mid, case.centers_at(t), case.radii, self._n_candidates
+                )
+            else:  # walk each piece's anchor along the tree; its neighbourhood are candidates
+                self._anchor = walk_anchor(mid, case.centers_at(t), case.radii, case.neighbours)
+                self._cand = case.neighbours[self._anchor]
             self._since_refresh = 0
         self._since_refresh += 1
         idx = self._cand

@@ -22,13 +22,13 @@ import numpy as np
 
 from coronarybench.errors import InputError
 from coronarybench.sim.config import SimConfig
+from coronarybench.sim.full_walls import BoxSet, full_decomposition
 from coronarybench.sim.guidewire import GuidewireSpec, WireChain, discretize
 from coronarybench.sim.motion import MotionBasis, MotionSpec
+from coronarybench.sim.neighbours import geodesic_neighbours
 from coronarybench.sim.walls import (
-    BoxSet,
     Catheter,
     LocalPool,
-    full_decomposition,
     local_pool,
     lumen_signed_distance,
     quat_z_to,
@@ -47,6 +47,7 @@ class Case:
     radii: np.ndarray  # (N,)
     tangents: np.ndarray  # (N, 3)
     arclength: np.ndarray  # (N,)
+    neighbours: np.ndarray | None = None  # (N, L) geodesic neighbourhoods (sim/neighbours.py)
 
     @cached_property
     def basis(self) -> MotionBasis:
@@ -106,6 +107,11 @@ def make_case(tree: VesselTree, motion: MotionSpec, config: SimConfig) -> Case:
         np.asarray(tree.radii),
         np.asarray(tree.tangent),
         np.asarray(tree.arclength),
+        geodesic_neighbours(
+            tree.parent, tree.points, config.geodesic_reach_mm, config.geodesic_count
+        )
+        if config.geodesic_reach_mm > 0.0
+        else None,
     )
 
 

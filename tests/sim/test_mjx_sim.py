@@ -77,13 +77,16 @@ def test_case_bank_matches_case_arrays():
             np.testing.assert_allclose(np.asarray(sd), c.signed_distance(pts, t), atol=2e-4)
 
 
-def test_place_walls_matches_cpu_sim():
-    """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's."""
+@pytest.mark.parametrize("geodesic", [True, False])
+def test_place_walls_matches_cpu_sim(geodesic):
+    """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's,
+    with the geodesic candidates (the default) and with the nearest balls in space."""
     import jax.numpy as jnp
 
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
 
-    scene = build_scene(None, load_guidewire("workhorse"), None, SimConfig())
+    config = SimConfig() if geodesic else SimConfig(geodesic_reach_mm=0.0)
+    scene = build_scene(None, load_guidewire("workhorse"), None, config)
     case = make_case(shapes.curved_tube(), MotionSpec(), scene.config)
     cpu = CpuSim(scene, case=case)
     for _ in range(12):  # 40 mm in, through the 15 mm-radius bend
@@ -101,8 +104,7 @@ def test_place_walls_matches_cpu_sim():
     )
     for got, want in zip(frames, cpu.segment_frames(), strict=True):
         np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
-    k = min(32, case.tree.n_nodes)
-    cand = jnp.zeros((sim.n_pieces, k), jnp.int32)
+    cand = jnp.zeros((sim.n_pieces, sim._n_cand(arrays)), jnp.int32)
     pos, quat, src, _ = sim.place_walls(arrays, frames, jnp.float32(t), cand, jnp.bool_(True))
     want_pos = cpu.data.mocap_pos[sim._s.wall_mocap]
     want_quat = cpu.data.mocap_quat[sim._s.wall_mocap]

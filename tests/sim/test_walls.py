@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from coronarybench.sim.full_walls import full_decomposition
 from coronarybench.sim.walls import (
     Catheter,
-    full_decomposition,
     local_pool,
     lumen_signed_distance,
     lumen_wall,

@@ -1,0 +1,82 @@
+"""Geodesic ball neighbourhoods: which balls a wall piece may take its wall from.
+
+The nearest balls in space include those of a neighbouring branch where two daughter vessels
+run side by side past a bifurcation. A wire pushed against the thin septum between them then
+met one plane from each vessel, facing each other; the pinch guard parked one of them and the
+wire went through the septum into the other vessel (synthetic test/6 and test/9: 0.4-0.6 mm
+out, the worst pieces' samples nearest balls 9-16 mm apart along the tree but 3-4 mm apart in
+space, benchmarks/containment_probe.py). Walking each piece's anchor ball along the tree and
+taking candidates only within `reach_mm` of it along the centerline keeps a piece in the
+vessel it came along.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+
+def geodesic_neighbours(
+    parent: np.ndarray, points: np.ndarray, reach_mm: float, count: int
+) -> np.ndarray:
+    """(N, count) for every tree node, the nodes within `reach_mm` of it along the tree,
+    nearest first; rows with fewer are padded with the node itself (a repeated candidate
+    changes no minimum). Nodes beyond `count` are dropped, the farthest first."""
+    n = len(parent)
+    adj: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+    for i in range(1, n):
+        p = int(parent[i])
+        if p < 0:
+            continue
+        w = float(np.linalg.norm(points[i] - points[p]))
+        adj[i].append((p, w))
+        adj[p].append((i, w))
+    out = np.empty((n, count), dtype=np.int64)
+    for i in range(n):
+        seen = {i: 0.0}
+        heap = [(0.0, i)]
+        order = []
+        while heap and len(order) < count:
+            d, j = heapq.heappop(heap)
+            if d > seen.get(j, np.inf):
+                continue
+            order.append(j)
+            for k, w in adj[j]:
+                dk = d + w
+                if dk <= reach_mm and dk < seen.get(k, np.inf):
+                    seen[k] = dk
+                    heapq.heappush(heap, (dk, k))
+        out[i, : len(order)] = order
+        out[i, len(order) :] = i
+    return out
+
+
+def walk_anchor(mid, centers, radii, neighbours, xp=np):
+    """(P,) an anchor ball for each piece, whose middle samples `mid` (P, 3) run proximal to
+    distal along the wire; `centers` (N, 3) displaced now, `neighbours` (N, L).
+
+    The wire enters the tree at the ostium (node 0) and runs on through it: each piece's anchor
+    is found among the neighbours of the previous piece's, the first (nearest along the tree)
+    ball that contains its sample, or, where none does (the wire outside), the nearest one. So
+    an anchor cannot jump across a septum to a vessel that is close in space but far along the
+    tree. Stateless: it depends on the wire's pose only (no history to diverge between
+    backends).
+    """
+
+    def step(prev, m):
+        cand = neighbours[prev]
+        d = xp.linalg.norm(m[None] - centers[cand], axis=-1) - radii[cand]
+        inside = d < 0.0
+        anchor = cand[xp.where(xp.any(inside), xp.argmax(inside), xp.argmin(d))]
+        return anchor, anchor
+
+    if xp is np:
+        prev, out = 0, []
+        for m in mid:
+            prev, _ = step(prev, m)
+            out.append(prev)
+        return np.asarray(out)
+    import jax
+
+    return jax.lax.scan(step, xp.zeros((), neighbours.dtype), mid)[1]
