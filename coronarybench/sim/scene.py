@@ -90,6 +90,14 @@ def inlet_axis(tree: VesselTree, length_mm: float = 2.0) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def geodesic_reach(tree: VesselTree, config: SimConfig) -> float:
+    """Reach (mm along the tree) of the wall candidates: config.geodesic_reach_mm, at least
+    2 r_max + 2 mm. A piece's middle sample lies within r of its anchor's centre and its other
+    samples within 1.5 mm of it, so in wide vessels (r up to 5 mm in the phantom-xra case) the
+    balls containing them can lie farther along the tree than 8 mm."""
+    return max(config.geodesic_reach_mm, 2.0 * float(np.max(tree.radii)) + 2.0)
+
+
 def make_case(tree: VesselTree, motion: MotionSpec, config: SimConfig) -> Case:
     """Arrays of `tree` for the simulator; the catheter runs back from the ostium."""
     axis = inlet_axis(tree)
@@ -108,7 +116,7 @@ def make_case(tree: VesselTree, motion: MotionSpec, config: SimConfig) -> Case:
         np.asarray(tree.tangent),
         np.asarray(tree.arclength),
         geodesic_neighbours(
-            tree.parent, tree.points, config.geodesic_reach_mm, config.geodesic_count
+            tree.parent, tree.points, geodesic_reach(tree, config), config.geodesic_count
         )
         if config.geodesic_reach_mm > 0.0
         else None,
