@@ -48,7 +48,7 @@ from coronarybench.sim.mjx_xla import (
     cpu_xla_flags,
     mjx_model_options,
 )
-from coronarybench.sim.neighbours import walk_anchor
+from coronarybench.sim.neighbours import candidate_count, piece_candidates
 from coronarybench.sim.scene import Scene, wire_geom_segments
 from coronarybench.sim.walls import place_local_pieces, placement_options, quat_z_to
 
@@ -239,17 +239,16 @@ class MjxSim:
         seg = s.segment
         along = jnp.asarray(s.fractions * s.seg_len[seg][:, None], self.dtype)
         samples = start[seg][:, None, :] + along[..., None] * direction[seg][:, None, :]
-        k = self._n_cand(case)
+        k, geodesic = (
+            candidate_count(self.config, case.neighbours, self.n_candidates, case.max_nodes),
+            self.config.geodesic_reach_mm > 0.0,
+        )
 
-        def new_candidates() -> jax.Array:
-            mid = samples[:, samples.shape[1] // 2]
-            c = centers_at(case, t)
-            if self.config.geodesic_reach_mm > 0.0:  # CpuSim._place_walls
-                anchors = walk_anchor(mid, c, case.radii, case.neighbours, jnp)
-                return case.neighbours[anchors].astype(jnp.int32)
-            dist = jnp.linalg.norm(mid[:, None, :] - c[None], axis=-1) - case.radii[None]
-            dist = jnp.where(case.node_valid[None], dist, jnp.inf)
-            return jax.lax.top_k(-dist, k)[1].astype(jnp.int32)
+        def new_candidates() -> jax.Array:  # CpuSim._place_walls
+            mid, c = samples[:, samples.shape[1] // 2], centers_at(case, t)
+            return piece_candidates(
+                mid, c, case.radii, case.node_valid, case.neighbours, k, geodesic
+            )
 
         cand = jax.lax.cond(refresh, new_candidates, lambda: cand)
         pos, quat, _, src = place_local_pieces(
@@ -268,12 +267,6 @@ class MjxSim:
         # The catheter moves with the ostium: ball 0 (s = 0) carries the same displacement.
         src = jnp.where(src < 0, 0, ball).astype(jnp.int32)
         return pos, quat, src, cand
-
-    def _n_cand(self, bank: CaseBank) -> int:
-        """Candidate balls per piece: the geodesic neighbourhood's size, or `candidates`."""
-        if self.config.geodesic_reach_mm > 0.0:
-            return int(bank.neighbours.shape[-1])
-        return min(self.n_candidates, bank.max_nodes)
 
     def _at(self, case: CaseBank, d, t: jax.Array):
         """(model, data) with the catheter where the ostium is at time t.
@@ -333,7 +326,10 @@ class MjxSim:
     def _reset(self, bank: CaseBank, case: jax.Array, roll: jax.Array) -> SimState:
         case = jnp.asarray(case, jnp.int32)
         arrays = bank.case(case)
-        p, k = self.n_pieces, self._n_cand(bank)
+        p, k = (
+            self.n_pieces,
+            candidate_count(self.config, bank.neighbours, self.n_candidates, bank.max_nodes),
+        )
         t0 = jnp.zeros((), self.dtype)
         state = SimState(
             data=self._d0,

@@ -80,3 +80,23 @@ def walk_anchor(mid, centers, radii, neighbours, xp=np):
     import jax
 
     return jax.lax.scan(step, xp.zeros((), neighbours.dtype), mid)[1]
+
+
+def piece_candidates(mid, centers, radii, valid, neighbours, k: int, geodesic: bool):
+    """(P, K) int32 candidate balls of each piece in JAX (MjxSim): its anchor's neighbours
+    (walk_anchor) or, without the walk, the k balls nearest its middle sample in space."""
+    import jax
+    import jax.numpy as jnp
+
+    if geodesic:
+        return neighbours[walk_anchor(mid, centers, radii, neighbours, jnp)]
+    dist = jnp.linalg.norm(mid[:, None, :] - centers[None], axis=-1) - radii[None]
+    dist = jnp.where(valid[None], dist, jnp.inf)
+    return jax.lax.top_k(-dist, k)[1].astype(jnp.int32)
+
+
+def candidate_count(config, neighbours, n_nearest: int, max_nodes: int) -> int:
+    """Candidate balls per piece: the geodesic neighbourhood's size, or the `n_nearest`."""
+    if config.geodesic_reach_mm > 0.0:
+        return int(neighbours.shape[-1])
+    return min(n_nearest, max_nodes)

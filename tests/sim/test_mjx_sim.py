@@ -84,6 +84,7 @@ def test_place_walls_matches_cpu_sim(geodesic):
     import jax.numpy as jnp
 
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
+    from coronarybench.sim.neighbours import candidate_count
 
     config = SimConfig() if geodesic else SimConfig(geodesic_reach_mm=0.0)
     scene = build_scene(None, load_guidewire("workhorse"), None, config)
@@ -104,7 +105,8 @@ def test_place_walls_matches_cpu_sim(geodesic):
     )
     for got, want in zip(frames, cpu.segment_frames(), strict=True):
         np.testing.assert_allclose(np.asarray(got), want, atol=2e-4)
-    cand = jnp.zeros((sim.n_pieces, sim._n_cand(arrays)), jnp.int32)
+    k = candidate_count(config, arrays.neighbours, sim.n_candidates, arrays.max_nodes)
+    cand = jnp.zeros((sim.n_pieces, k), jnp.int32)
     pos, quat, src, _ = sim.place_walls(arrays, frames, jnp.float32(t), cand, jnp.bool_(True))
     want_pos = cpu.data.mocap_pos[sim._s.wall_mocap]
     want_quat = cpu.data.mocap_quat[sim._s.wall_mocap]
