@@ -2,8 +2,8 @@
 
 `MjxSim` mirrors `CpuSim` (physics.py) step for step: per control step `config.substeps`
 `mjx.step`s under `lax.scan`; before each substep the catheter mocap follows the ostium and the
-local wall pieces are placed by `walls.place_local_pieces` (the same xp-generic code, with
-jax.numpy) from per-piece candidate balls, refreshed every `refresh` placements. A vessel case
+local wall pieces are placed (mjx_walls: `walls.place_local_pieces`, the same xp-generic code,
+with jax.numpy) from per-piece candidate balls, refreshed every `refresh` placements. A case
 enters only as arrays (`CaseBank`, every case padded to the same sizes), so one compiled
 program serves every case and a new case needs no recompilation. Vmap `reset`/`step` over envs.
 
@@ -42,15 +42,16 @@ from coronarybench.sim.mjx_bank import (
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
 from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
+from coronarybench.sim.mjx_walls import carried_walls, piece_fractions, place_walls
 from coronarybench.sim.mjx_xla import (
     CPU_XLA_FLAG,
     MATMUL_PRECISION,
     cpu_xla_flags,
     mjx_model_options,
 )
-from coronarybench.sim.neighbours import candidate_count, piece_candidates
+from coronarybench.sim.neighbours import candidate_count
 from coronarybench.sim.scene import Scene, wire_geom_segments
-from coronarybench.sim.walls import place_local_pieces, placement_options, quat_z_to
+from coronarybench.sim.walls import quat_z_to
 
 __all__ = [
     "CPU_XLA_FLAG",
@@ -158,8 +159,6 @@ class MjxSim:
         n_seg = scene.chain.n_segments
         seg_len = np.asarray(scene.chain.length, dtype=np.float64)
         pool = scene.pool
-        piece_len = (pool.f1 - pool.f0) * seg_len[pool.segment]
-        n_samples = max(3, int(np.ceil(piece_len.max() / self.config.piece_sample_mm)) + 1)
         s_seg, s_frac = [], []  # CpuSim.wire_samples(0.5)
         for i, length in enumerate(seg_len):
             f = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / 0.5)) + 1))
@@ -173,7 +172,7 @@ class MjxSim:
                 [int(m.body_mocapid[body(f"wall{p}")]) for p in range(pool.n_pieces)]
             ),
             segment=np.asarray(pool.segment),
-            fractions=pool.sample_fractions(n_samples),
+            fractions=piece_fractions(scene, seg_len),
             sample_seg=np.concatenate(s_seg),
             sample_frac=np.concatenate(s_frac),
             **vars(chain_constants(m, n_seg)),
@@ -229,44 +228,21 @@ class MjxSim:
 
     # ------------------------------------------------------------- walls
     def place_walls(self, case: CaseBank, frames, t: jax.Array, cand: jax.Array, refresh):
-        """Local pieces for the wire pose `frames` = (start, direction) at time t.
-
-        Returns (pos (P, 3), quat (P, 4), source ball (P,), candidates (P, K)); candidates are
-        recomputed where `refresh` (CpuSim._place_walls).
-        """
+        """Local pieces for the wire pose `frames` at time t (mjx_walls.place_walls)."""
         s = self._s
-        start, direction = frames
-        seg = s.segment
-        along = jnp.asarray(s.fractions * s.seg_len[seg][:, None], self.dtype)
-        samples = start[seg][:, None, :] + along[..., None] * direction[seg][:, None, :]
-        k, geodesic = (
-            candidate_count(self.config, case.neighbours, self.n_candidates, case.max_nodes),
-            self.config.geodesic_reach_mm > 0.0,
+        return place_walls(
+            self.config,
+            case,
+            frames,
+            t,
+            cand,
+            refresh,
+            segment=s.segment,
+            fractions=s.fractions,
+            seg_len=s.seg_len,
+            n_candidates=self.n_candidates,
+            wire_radius=self.wire_radius,
         )
-
-        def new_candidates() -> jax.Array:  # CpuSim._place_walls
-            mid, c = samples[:, samples.shape[1] // 2], centers_at(case, t)
-            return piece_candidates(
-                mid, c, case.radii, case.node_valid, case.neighbours, k, geodesic
-            )
-
-        cand = jax.lax.cond(refresh, new_candidates, lambda: cand)
-        pos, quat, _, src = place_local_pieces(
-            samples,
-            jnp.asarray(s.fractions, self.dtype),
-            direction[seg],
-            centers_at(case, t, cand),
-            case.radii[cand],
-            case.tangents[cand],
-            catheter_at(case, t),
-            self.wire_radius,
-            xp=jnp,
-            **placement_options(self.config),
-        )
-        ball = jnp.take_along_axis(cand, jnp.maximum(src, 0)[:, None], axis=1)[:, 0]
-        # The catheter moves with the ostium: ball 0 (s = 0) carries the same displacement.
-        src = jnp.where(src < 0, 0, ball).astype(jnp.int32)
-        return pos, quat, src, cand
 
     def _at(self, case: CaseBank, d, t: jax.Array):
         """(model, data) with the catheter where the ostium is at time t.
@@ -306,12 +282,8 @@ class MjxSim:
 
     def _carry(self, case, state: SimState, d, t):
         """Between placements (wall_every > 1): the pieces ride with their source balls."""
-        shift = displacement_of(case, t, state.piece_src) - displacement_of(
-            case, state.piece_t, state.piece_src
-        )
-        s = self._s
-        mpos = d.mocap_pos.at[s.wall_mocap].set(state.piece_pos + shift)
-        return d.replace(mocap_pos=mpos), state
+        pos = carried_walls(case, state.piece_pos, state.piece_src, state.piece_t, t)
+        return d.replace(mocap_pos=d.mocap_pos.at[self._s.wall_mocap].set(pos)), state
 
     # ------------------------------------------------------------- reset / step
     def reset(self, bank: CaseBank, case: jax.Array, roll: jax.Array) -> SimState:
