@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from coronarybench.sim import CpuSim, MotionSpec, build_scene, load_guidewire
+from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire
 from coronarybench.vessels import shapes
 
 
@@ -33,6 +33,25 @@ def test_rotation_turns_the_j_tip():
     after = sim.tip()[1:]
     angle = np.arccos(np.dot(before, after) / np.linalg.norm(before) / np.linalg.norm(after))
     assert angle == pytest.approx(4 / 7.5 * np.pi / 2, abs=0.2)
+
+
+def test_contact_skin_keeps_a_pressed_wire_inside_the_lumen():
+    """Full-speed insertion through a 15 mm bend presses the shaft on the outer wall. Without
+    a skin it settles on the wall (soft contacts give under load); with contact_margin_mm the
+    planes act that far inside the lumen, and the wire stays about that far in."""
+    settled = {}
+    for skin in (0.0, 0.15):
+        config = SimConfig(contact_margin_mm=skin)
+        tree, wire = shapes.curved_tube(), load_guidewire("workhorse")
+        sim = CpuSim(build_scene(tree, wire, MotionSpec.static(), config))
+        pen = []
+        for _ in range(20):
+            sim.step([1.0, 0.0])
+            pen.append(sim.penetration())
+        assert sim.is_finite()
+        settled[skin] = max(pen[8:])
+    assert settled[0.0] > -0.05  # on the wall
+    assert settled[0.15] < settled[0.0] - 0.1
 
 
 @pytest.mark.slow
