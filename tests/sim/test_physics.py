@@ -108,7 +108,7 @@ def test_random_actions_stay_finite_in_synthetic_tree(synthetic_random_run):
 
 @pytest.mark.slow
 def test_random_actions_stay_inside_synthetic_tree(synthetic_random_run):
-    """0.089 mm worst with the wall planes at the clearance and the pinch guard (0.205 mm
-    through the wall point, 0.3-1.5 mm with pyramidal cones)."""
+    """0.089 mm worst with the wall planes at the clearance and the pinch guard, before the
+    contact skin (0.205 mm through the wall point, 0.3-1.5 mm with pyramidal cones)."""
     worst = float(synthetic_random_run["penetration"].max())
     assert worst <= 0.2, f"wire {worst:.3f} mm outside the lumen"
