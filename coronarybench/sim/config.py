@@ -103,11 +103,12 @@ class SimConfig:
     # cones (0.99, 0.999) had kicked the wire unstable on a Y bifurcation.)
     contact_solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.02, 0.5, 2.0)
     # Contact skin: the wall planes act this far inside the lumen (MuJoCo's pair margin: the
-    # constraint holds dist >= margin). Soft contacts give under load: a wire pressed on a
-    # wall sat 0.14-0.16 mm outside it on 8 of 10 synthetic test cases (400 random steps),
-    # within 0.03 mm with 0.15. Opt-in: the worst steps are pinches the skin does not fix
-    # (0.34 mm), it narrows the free lumen by 2 x margin, and the expert lost 6 / won 2 of
-    # the 120 issue-6 episodes with one wall-force error (benchmarks.md, session 13).
+    # constraint holds dist >= margin). Over 400 random steps 8 of 10 synthetic test cases
+    # peaked 0.14-0.16 mm outside the lumen (soft contacts under the policy's dynamic loads;
+    # a quasi-static push gives 0.02 mm), within 0.03 mm with 0.15. Opt-in: the worst steps
+    # are pinches the skin does not fix (0.34 mm), it narrows the free lumen by 2 x margin,
+    # and the expert lost 6 / won 2 of the 120 issue-6 episodes with one wall-force error
+    # (benchmarks.md, session 13).
     contact_margin_mm: float = 0.0
     piece_mm: float = 4.0  # local pool: pieces per segment = max(2, ceil(l / piece_mm))
     piece_sample_mm: float = 0.5  # local pool: wire samples per piece at most this far apart

@@ -42,7 +42,7 @@ from coronarybench.sim.mjx_bank import (
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
 from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
-from coronarybench.sim.mjx_walls import carried_walls, piece_fractions, place_walls
+from coronarybench.sim.mjx_walls import carried_walls, place_walls
 from coronarybench.sim.mjx_xla import (
     CPU_XLA_FLAG,
     MATMUL_PRECISION,
@@ -172,7 +172,7 @@ class MjxSim:
                 [int(m.body_mocapid[body(f"wall{p}")]) for p in range(pool.n_pieces)]
             ),
             segment=np.asarray(pool.segment),
-            fractions=piece_fractions(scene, seg_len),
+            fractions=pool.spaced_fractions(seg_len, self.config.piece_sample_mm),
             sample_seg=np.concatenate(s_seg),
             sample_frac=np.concatenate(s_frac),
             **vars(chain_constants(m, n_seg)),

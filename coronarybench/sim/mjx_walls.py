@@ -15,18 +15,9 @@ import numpy as np
 from coronarybench.sim.config import SimConfig
 from coronarybench.sim.mjx_bank import CaseBank, catheter_at, centers_at, displacement_of
 from coronarybench.sim.neighbours import candidate_count, piece_candidates
-from coronarybench.sim.scene import Scene
 from coronarybench.sim.walls import place_local_pieces, placement_options
 
-__all__ = ["carried_walls", "piece_fractions", "place_walls"]
-
-
-def piece_fractions(scene: Scene, seg_len: np.ndarray) -> np.ndarray:
-    """(P, S) fractions along its segment of every piece's samples (as CpuSim samples them)."""
-    pool = scene.pool
-    piece_len = (pool.f1 - pool.f0) * seg_len[pool.segment]
-    n_samples = max(3, int(np.ceil(piece_len.max() / scene.config.piece_sample_mm)) + 1)
-    return pool.sample_fractions(n_samples)
+__all__ = ["carried_walls", "place_walls"]
 
 
 def place_walls(

@@ -60,12 +60,9 @@ class CpuSim:
             self._wall_mocap = np.asarray(
                 [self._mocap_of(f"wall{p}") for p in range(scene.pool.n_pieces)]
             )
-            # Wire samples per piece: at most piece_sample_mm apart along the longest piece. At
-            # 1.5 mm spacing the worst point of a 3 mm piece in a 0.6 mm-radius bend fell
-            # between samples: the plane sat 0.2 mm too shallow (synthetic test/1).
-            piece_len = (scene.pool.f1 - scene.pool.f0) * self._seg_len[scene.pool.segment]
-            n_samples = max(3, int(np.ceil(piece_len.max() / self.config.piece_sample_mm)) + 1)
-            self._fractions = scene.pool.sample_fractions(n_samples)
+            self._fractions = scene.pool.spaced_fractions(
+                self._seg_len, self.config.piece_sample_mm
+            )
         else:
             self._group_mocap = np.asarray(
                 [self._mocap_of(f"wallgroup{g}") for g in scene.box_groups]

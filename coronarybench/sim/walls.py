@@ -181,6 +181,13 @@ class LocalPool:
         w = np.linspace(0.0, 1.0, n_samples)
         return self.f0[:, None] + (self.f1 - self.f0)[:, None] * w[None]
 
+    def spaced_fractions(self, seg_len: np.ndarray, spacing_mm: float) -> np.ndarray:
+        """sample_fractions with samples at most `spacing_mm` apart along the longest piece
+        (at least 3). At 1.5 mm spacing the worst point of a 3 mm piece in a 0.6 mm-radius
+        bend fell between samples: the plane sat 0.2 mm too shallow (synthetic test/1)."""
+        piece_len = (self.f1 - self.f0) * np.asarray(seg_len)[self.segment]
+        return self.sample_fractions(max(3, int(np.ceil(piece_len.max() / spacing_mm)) + 1))
+
 
 def local_pool(
     segment_lengths: np.ndarray, piece_mm: float = 4.0, min_pieces: int = 2

@@ -123,7 +123,7 @@ def test_place_walls_matches_cpu_sim(geodesic):
 
 
 # ----------------------------------------------------------------------------- subprocess
-def parity() -> dict:
+def parity(margin_mm: str = "0", tolerance: str = "1e-8") -> dict:
     """CPU MuJoCo and MJX (float64), same case, roll and actions: per-step divergence."""
     import time
 
@@ -134,8 +134,12 @@ def parity() -> dict:
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
 
     assert jnp.zeros(1).dtype == jnp.float64
-    # mjx_solver "": MJX runs CPU MuJoCo's Newton at 1e-8 (implementation parity).
-    scene = build_scene(None, load_guidewire("workhorse"), None, SimConfig(mjx_solver=""))
+    # mjx_solver "": MJX runs CPU MuJoCo's Newton at 1e-8 (implementation parity). The
+    # arguments (from the command line) measure variants: contact skin, solver tolerance.
+    config = SimConfig(
+        mjx_solver="", contact_margin_mm=float(margin_mm), tolerance=float(tolerance)
+    )
+    scene = build_scene(None, load_guidewire("workhorse"), None, config)
     case = make_case(shapes.y_bifurcation(), MotionSpec(), scene.config)
     cpu = CpuSim(scene, case=case)
     sim = MjxSim(scene)
@@ -264,4 +268,4 @@ def test_parity_with_cpu_mujoco_float64():
 
 
 if __name__ == "__main__":
-    print(json.dumps(globals()[sys.argv[1]]()))
+    print(json.dumps(globals()[sys.argv[1]](*sys.argv[2:])))

@@ -37,8 +37,8 @@ def test_rotation_turns_the_j_tip():
 
 def test_contact_skin_keeps_a_pressed_wire_inside_the_lumen():
     """Full-speed insertion through a 15 mm bend presses the shaft on the outer wall. Without
-    a skin it settles on the wall (soft contacts give under load); with contact_margin_mm the
-    planes act that far inside the lumen, and the wire stays about that far in."""
+    a skin it settles on the wall (measured -0.003 .. +0.02 mm); with contact_margin_mm the
+    planes act that far inside the lumen, and the wire stays about that far in (-0.15 mm)."""
     settled = {}
     for skin in (0.0, 0.15):
         config = SimConfig(contact_margin_mm=skin)
@@ -108,7 +108,7 @@ def test_random_actions_stay_finite_in_synthetic_tree(synthetic_random_run):
 
 @pytest.mark.slow
 def test_random_actions_stay_inside_synthetic_tree(synthetic_random_run):
-    """0.089 mm worst with the wall planes at the clearance and the pinch guard, before the
-    contact skin (0.205 mm through the wall point, 0.3-1.5 mm with pyramidal cones)."""
+    """0.089 mm worst with the wall planes at the clearance and the pinch guard (0.205 mm
+    through the wall point, 0.3-1.5 mm with pyramidal cones)."""
     worst = float(synthetic_random_run["penetration"].max())
     assert worst <= 0.2, f"wire {worst:.3f} mm outside the lumen"
