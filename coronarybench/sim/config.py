@@ -137,6 +137,13 @@ class SimConfig:
     # bifurcation met one plane from each; the pinch guard parked one and the wire went
     # through (synthetic test/6: 0.59 mm out, 0.41 mm with the walk).
     geodesic_reach_mm: float = 8.0
+    # Local pool: wall normals blended over the balls within about this much signed distance
+    # of the nearest (walls.lumen_wall_source); 0 = the nearest ball's normal. With 0 the
+    # nearest ball flipped between the two sides of a crease (a side branch's lip) from one
+    # substep to the next and the planes took turns: 400 random steps on synthetic test/0-9
+    # peaked at 0.14-0.41 mm outside under 140-430 N; with 0.1 all ten stay within 0.19 mm
+    # under 3-72 N (benchmarks.md, session 14).
+    wall_blend_mm: float = 0.1
     geodesic_count: int = 64
     # Contact-force metrics: substep forces are capped here before the control-step mean
     # (contact_load.control_step_load: mass-scaled inertial transients are not loads). Above

@@ -14,7 +14,7 @@ import numpy as np
 
 from coronarybench.sim.config import SimConfig
 from coronarybench.sim.mjx_bank import CaseBank, catheter_at, centers_at, displacement_of
-from coronarybench.sim.neighbours import candidate_count, piece_candidates
+from coronarybench.sim.neighbours import candidate_count, distinct_radii, piece_candidates
 from coronarybench.sim.walls import place_local_pieces, placement_options
 
 __all__ = ["carried_walls", "place_walls"]
@@ -56,7 +56,7 @@ def place_walls(
         jnp.asarray(fractions, dtype),
         direction[segment],
         centers_at(case, t, cand),
-        case.radii[cand],
+        distinct_radii(cand, case.radii, jnp),
         case.tangents[cand],
         catheter_at(case, t),
         wire_radius,

@@ -82,6 +82,14 @@ def walk_anchor(mid, centers, radii, neighbours, xp=np):
     return jax.lax.scan(step, xp.zeros((), neighbours.dtype), mid)[1]
 
 
+def distinct_radii(cand, radii, xp=np):
+    """radii[cand] with geodesic_neighbours' padding (copies of a row's first entry, the anchor)
+    made -1e6, so that no copy is ever the nearest or weighs in a blended normal."""
+    first = cand[..., :1]
+    copy = (cand == first) & (xp.arange(cand.shape[-1]) > 0)
+    return xp.where(copy, -1.0e6, radii[cand])
+
+
 def piece_candidates(mid, centers, radii, valid, neighbours, k: int, geodesic: bool):
     """(P, K) int32 candidate balls of each piece in JAX (MjxSim): its anchor's neighbours
     (walk_anchor) or, without the walk, the k balls nearest its middle sample in space."""

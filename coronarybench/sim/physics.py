@@ -8,7 +8,7 @@ import numpy as np
 
 from coronarybench.errors import InputError
 from coronarybench.sim.motion import displacement
-from coronarybench.sim.neighbours import walk_anchor
+from coronarybench.sim.neighbours import distinct_radii, walk_anchor
 from coronarybench.sim.scene import Case, Scene
 from coronarybench.sim.walls import (
     candidate_balls,
@@ -186,7 +186,7 @@ class CpuSim:
             self._fractions,
             direction[seg],
             centers,
-            case.radii[idx],
+            distinct_radii(idx, case.radii),
             case.tangents[idx],
             cath,
             self.scene.chain.radius,

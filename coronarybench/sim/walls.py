@@ -78,11 +78,21 @@ def lumen_wall(queries, centers, radii, tangents, catheter: Catheter | None, xp=
     return lumen_wall_source(queries, centers, radii, tangents, catheter, xp)[:3]
 
 
-def lumen_wall_source(queries, centers, radii, tangents, catheter: Catheter | None, xp=np):
+def lumen_wall_source(
+    queries, centers, radii, tangents, catheter: Catheter | None, xp=np, blend_mm: float = 0.0
+):
     """(wall point, outward normal, signed distance, source) for each query.
 
     source is the index of the ball whose wall it is (along the ball axis of `centers`), or -1
     for the catheter.
+    `blend_mm` > 0: the normal is the mean of the balls' normals weighted by
+    exp(-(sd_i - sd_min) / blend_mm), and the wall point lies |sd| from the query along it. A
+    union of balls is creased where two spheres meet; a wire point at a crease is nearly
+    equidistant from both, and the nearest ball's normal jumped between them from one substep to
+    the next (at a side branch's lip, by up to 170 deg: synthetic test/6, pieces 52-53), so each
+    plane held for one substep and the wire worked its way out. Blending rounds the crease off
+    over about `blend_mm`; far from a crease the normal is the nearest ball's. A ball repeated
+    among the candidates counts once per copy (neighbours.distinct_radii disables copies).
 
     queries (K, 3); centers (N, 3) / radii (N,) / tangents (N, 3) shared by all queries, or
     (K, C, 3) / (K, C) / (K, C, 3) per-query candidate balls. As in VesselTree.nearest_wall the
@@ -111,8 +121,17 @@ def lumen_wall_source(queries, centers, radii, tangents, catheter: Catheter | No
     normal = v / xp.where(degenerate, 1.0, norm)
     if xp is not np or degenerate.any():  # numpy: build the fallback only when needed
         normal = xp.where(degenerate, _perpendicular(t_j, xp), normal)
-    r_j = rr[0, j] if c.ndim == 2 else rr[rows, j]
-    wall = q - v + r_j[:, None] * normal
+    if blend_mm > 0.0:
+        weight = xp.exp(-(sd_all - sd[:, None]) / blend_mm)
+        unit = diff / xp.maximum(dist, 1e-6)[..., None]  # a query at a centre adds nothing
+        mixed = xp.sum(weight[..., None] * unit, axis=1)
+        size = xp.linalg.norm(mixed, axis=-1, keepdims=True)
+        # opposed normals that cancel (a query midway between two centres): the nearest's
+        normal = xp.where(size > 1e-3, mixed / xp.maximum(size, 1e-3), normal)
+        wall = q - sd[:, None] * normal
+    else:
+        r_j = rr[0, j] if c.ndim == 2 else rr[rows, j]
+        wall = q - v + r_j[:, None] * normal
     if catheter is None:
         return wall, normal, sd, j
     o = xp.asarray(catheter.origin)
@@ -224,6 +243,7 @@ def place_local_pieces(
     xp=np,
     at_clearance: bool = False,
     pinch_guard: bool = False,
+    blend_mm: float = 0.0,
 ):
     """Mocap poses (P, 3), (P, 4) of the local half-space pieces for wire samples (P, S, 3).
 
@@ -249,7 +269,8 @@ def place_local_pieces(
     the segment), and squeezed the wire with 200-300 N (expert_diagnose.py --contacts).
     Also returns the worst signed distance per piece (for diagnostics) and the source of each
     piece's wall (ball index along the ball axis of `centers`, -1: catheter), by which a
-    caller can move the piece with the wall between placements.
+    caller can move the piece with the wall between placements. `blend_mm`: see
+    lumen_wall_source.
     """
     s = xp.asarray(samples)
     p, n_s = s.shape[0], s.shape[1]
@@ -258,7 +279,9 @@ def place_local_pieces(
         centers = xp.repeat(xp.asarray(centers), n_s, axis=0)
         radii = xp.repeat(xp.asarray(radii), n_s, axis=0)
         tangents = xp.repeat(xp.asarray(tangents), n_s, axis=0)
-    wall, normal, sd, src = lumen_wall_source(flat, centers, radii, tangents, catheter, xp)
+    wall, normal, sd, src = lumen_wall_source(
+        flat, centers, radii, tangents, catheter, xp, blend_mm
+    )
     sd = sd.reshape(p, n_s)
     k = xp.argmax(sd, axis=1)
     rows = xp.arange(p)
@@ -295,6 +318,7 @@ def placement_options(config: SimConfig) -> dict:
         "end_fade": config.end_fade,
         "at_clearance": config.plane_at_clearance,
         "pinch_guard": config.pinch_guard,
+        "blend_mm": config.wall_blend_mm,
     }
 
 

@@ -26,6 +26,7 @@ EXACT_STEPS = 23
 # Tolerances (mm) of the parity test; see test_parity_with_cpu_mujoco_float64.
 EXACT_TOL_MM = 1e-3
 PARITY_TOL_MM = 1.0
+LOAD_RTOL = 2e-3  # per-segment control-step loads over the exact phase (see the parity test)
 
 
 def _isolated(func: str, x64: bool = False, timeout: int = 1200) -> dict:
@@ -123,7 +124,7 @@ def test_place_walls_matches_cpu_sim(geodesic):
 
 
 # ----------------------------------------------------------------------------- subprocess
-def parity(margin_mm: str = "0", tolerance: str = "1e-8") -> dict:
+def parity(margin_mm: str = "0", tolerance: str = "1e-8", blend_mm: str = "") -> dict:
     """CPU MuJoCo and MJX (float64), same case, roll and actions: per-step divergence."""
     import time
 
@@ -135,9 +136,11 @@ def parity(margin_mm: str = "0", tolerance: str = "1e-8") -> dict:
 
     assert jnp.zeros(1).dtype == jnp.float64
     # mjx_solver "": MJX runs CPU MuJoCo's Newton at 1e-8 (implementation parity). The
-    # arguments (from the command line) measure variants: contact skin, solver tolerance.
+    # arguments (from the command line) measure variants: contact skin, solver tolerance,
+    # wall-normal blend ("" = the default).
+    blend = {"wall_blend_mm": float(blend_mm)} if blend_mm else {}
     config = SimConfig(
-        mjx_solver="", contact_margin_mm=float(margin_mm), tolerance=float(tolerance)
+        mjx_solver="", contact_margin_mm=float(margin_mm), tolerance=float(tolerance), **blend
     )
     scene = build_scene(None, load_guidewire("workhorse"), None, config)
     case = make_case(shapes.y_bifurcation(), MotionSpec(), scene.config)
@@ -243,6 +246,10 @@ def test_parity_with_cpu_mujoco_float64():
     tolerances 1e-8 and 1e-10). PARITY_TOL_MM = 1 mm over all 50 steps: below the smallest
     lumen radius of the case (1.2 mm), so both wires stay in the same vessel at the same depth
     (measured 0.48 mm; 0.14 mm with the planes at the clearance).
+    With the blended wall normals (SimConfig.wall_blend_mm 0.1) the divergence starts at step
+    16 (1e-5 mm) and reaches 6.2e-4 mm by step 23 (0.35 mm over all 50), at solver tolerance
+    1e-8 and 1e-10 alike, while the two placements of one wire pose agree to 5e-10 mm; the
+    loads then differ by up to 1.16e-3, so they are held to LOAD_RTOL = 2e-3.
     """
     out = _isolated("parity", x64=True)
     div = np.asarray(out["divergence_mm"])
@@ -262,7 +269,7 @@ def test_parity_with_cpu_mujoco_float64():
     p_cpu, p_mjx = np.asarray(out["peak_cpu"]), np.asarray(out["peak_mjx"])
     assert p_cpu.shape == p_mjx.shape == (len(div) - 1, p_cpu.shape[1])
     assert p_cpu[:EXACT_STEPS].max() > 0.0  # the exact phase has wall contacts
-    np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=LOAD_RTOL, atol=1e-3)
     assert div.max() < PARITY_TOL_MM
     assert max(out["pen_mjx"]) < 0.2  # MJX keeps the wire inside as CPU does
 

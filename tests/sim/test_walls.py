@@ -12,6 +12,7 @@ from coronarybench.sim.walls import (
     local_pool,
     lumen_signed_distance,
     lumen_wall,
+    lumen_wall_source,
     place_local_pieces,
     quat_z_to,
 )
@@ -26,6 +27,54 @@ def test_lumen_wall_matches_vessel_tree():
     np.testing.assert_allclose(sd, sd_ref, atol=1e-12)
     np.testing.assert_allclose(w, w_ref, atol=1e-12)
     np.testing.assert_allclose(n, n_ref, atol=1e-12)
+
+
+CREASE = np.array([[-0.8, 0.0, 0.0], [0.8, 0.0, 0.0]])  # two unit balls: a crease at x = 0
+
+
+def _crease_walls(q: np.ndarray, blend_mm: float):
+    return lumen_wall_source(q, CREASE, np.ones(2), np.zeros((2, 3)), None, blend_mm=blend_mm)
+
+
+def test_blended_normal_rounds_a_crease_off():
+    """The nearest ball's normal jumps by 90 deg across the crease; the blended one turns
+    smoothly through the bisector there and is the nearest ball's away from it."""
+    x = np.linspace(-0.1, 0.1, 201)  # 0.001 mm steps, 0.06-0.13 mm outside the crease
+    q = np.stack([x, np.full_like(x, 0.8), np.zeros_like(x)], axis=1)
+    turn = []
+    for blend in (0.0, 0.1):
+        _, n, sd, _ = _crease_walls(q, blend)
+        assert np.all(sd > 0.05)
+        turn.append(np.degrees(np.arccos(np.clip(np.sum(n[1:] * n[:-1], 1), -1, 1))).max())
+        mid = n[100]
+    assert turn[0] > 80.0
+    assert turn[1] < 2.0
+    np.testing.assert_allclose(mid, [0.0, 1.0, 0.0], atol=1e-9)  # on the bisector
+    far = np.array([[2.5, 0.5, 0.0]])  # 1.7 mm beyond ball 1, 3.3 mm from ball 0
+    w, n, sd, _ = _crease_walls(far, 0.1)
+    w0, n0, sd0, _ = _crease_walls(far, 0.0)
+    np.testing.assert_allclose(n, n0, atol=1e-6)
+    np.testing.assert_allclose(w, w0, atol=1e-6)
+    assert sd == sd0
+
+
+def test_distinct_radii_ignores_the_padding_copies():
+    """A padded candidate row (copies of its anchor) blends as its distinct balls do."""
+    from coronarybench.sim.neighbours import distinct_radii
+
+    rng = np.random.default_rng(3)
+    centers = rng.normal(size=(6, 3))
+    radii = rng.uniform(0.5, 1.0, 6)
+    q = rng.normal(size=(4, 3)) * 2.0
+    padded = np.array([[2, 0, 1, 2, 2, 2]] * 4)  # anchor 2, then its neighbours, then padding
+    args = (centers[padded], distinct_radii(padded, radii), np.zeros((4, 6, 3)), None)
+    ref = (centers[padded[:, :3]], radii[padded[:, :3]], np.zeros((4, 3, 3)), None)
+    for a, b in zip(
+        lumen_wall_source(q, *args, blend_mm=0.3),
+        lumen_wall_source(q, *ref, blend_mm=0.3),
+        strict=True,
+    ):
+        np.testing.assert_allclose(a, b, atol=1e-12)
 
 
 def test_catheter_joins_the_lumen():
