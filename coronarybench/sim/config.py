@@ -140,9 +140,10 @@ class SimConfig:
     # Local pool: wall normals blended over the balls within about this much signed distance
     # of the nearest (walls.lumen_wall_source); 0 = the nearest ball's normal. With 0 the
     # nearest ball flipped between the two sides of a crease (a side branch's lip) from one
-    # substep to the next and the planes took turns: 400 random steps on synthetic test/0-9
-    # peaked at 0.14-0.41 mm outside under 140-430 N; with 0.1 all ten stay within 0.19 mm
-    # under 3-72 N (benchmarks.md, session 14).
+    # substep to the next and the planes took turns: over 400 random steps synthetic test/5
+    # and test/6 reached 0.24 and 0.41 mm outside; with 0.1 all of test/0-9 stay within
+    # 0.19 mm, with peak contact forces of 3-72 N (benchmarks.md, session 14). It costs 1.24x
+    # per placement on CPU (benchmarks/placement_cost.py).
     wall_blend_mm: float = 0.1
     geodesic_count: int = 64
     # Contact-force metrics: substep forces are capped here before the control-step mean

@@ -275,13 +275,12 @@ def place_local_pieces(
     s = xp.asarray(samples)
     p, n_s = s.shape[0], s.shape[1]
     flat = s.reshape(p * n_s, 3)
+    per_piece = (centers, radii, tangents)
     if xp.asarray(centers).ndim == 3:  # per-piece candidates -> per-sample candidates
         centers = xp.repeat(xp.asarray(centers), n_s, axis=0)
         radii = xp.repeat(xp.asarray(radii), n_s, axis=0)
         tangents = xp.repeat(xp.asarray(tangents), n_s, axis=0)
-    wall, normal, sd, src = lumen_wall_source(
-        flat, centers, radii, tangents, catheter, xp, blend_mm
-    )
+    wall, normal, sd, src = lumen_wall_source(flat, centers, radii, tangents, catheter, xp)
     sd = sd.reshape(p, n_s)
     k = xp.argmax(sd, axis=1)
     rows = xp.arange(p)
@@ -289,6 +288,8 @@ def place_local_pieces(
     n = normal.reshape(p, n_s, 3)[rows, k]
     worst = sd[rows, k]
     source = src.reshape(p, n_s)[rows, k]
+    if blend_mm > 0.0:  # only the worst sample's wall is used: blend it alone
+        w, n, _, _ = lumen_wall_source(s[rows, k], *per_piece, catheter, xp, blend_mm)
     z = xp.asarray(directions)
     nz = xp.sum(n * z, axis=-1, keepdims=True)
     f = xp.asarray(fractions)[rows, k][:, None]

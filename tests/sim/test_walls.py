@@ -58,6 +58,42 @@ def test_blended_normal_rounds_a_crease_off():
     assert sd == sd0
 
 
+def test_pieces_turn_smoothly_across_a_crease():
+    """A piece whose segment slides across the crease (samples 0.06-0.13 mm outside) turns its
+    plane through the bisector with the blend, and flips from one ball's wall to the other's
+    without it (the substep-to-substep flip of synthetic test/6)."""
+    x = np.linspace(-0.1, 0.1, 101)
+    z = np.linspace(-0.5, 0.5, 5)  # the segment runs along z, across the line of centres
+    samples = np.stack(
+        [np.stack([np.full_like(z, xi), np.full_like(z, 0.8), z], axis=1) for xi in x]
+    )
+    frac = np.broadcast_to(np.linspace(0.0, 1.0, 5), (len(x), 5))
+    direction = np.broadcast_to([0.0, 0.0, 1.0], (len(x), 3))
+    turn = []
+    for blend in (0.0, 0.1):
+        _, quat, _, _ = place_local_pieces(
+            samples,
+            frac,
+            direction,
+            CREASE,
+            np.ones(2),
+            np.zeros((2, 3)),
+            None,
+            0.178,
+            at_clearance=True,
+            blend_mm=blend,
+        )
+        inward = []
+        for q in quat:
+            m = np.zeros(9)
+            mujoco.mju_quat2Mat(m, q)
+            inward.append(m.reshape(3, 3)[:, 2])
+        inward = np.asarray(inward)
+        turn.append(np.degrees(np.arccos(np.clip(np.sum(inward[1:] * inward[:-1], 1), -1, 1))))
+    assert turn[0].max() > 80.0
+    assert turn[1].max() < 5.0
+
+
 def test_distinct_radii_ignores_the_padding_copies():
     """A padded candidate row (copies of its anchor) blends as its distinct balls do."""
     from coronarybench.sim.neighbours import distinct_radii
