@@ -181,7 +181,15 @@ def bench_mjx(
     if profile_dir:
         jax.profiler.stop_trace()
     finite = np.asarray(jax.vmap(sim.is_finite)(state))
-    pen = np.asarray(jax.vmap(sim.penetration, in_axes=(None, 0))(bank, state))
+    # In slices of envs: the check measures every wire sample against every ball, which at
+    # 4,096 envs wanted 18 GB at once and ran the H100 out of memory (session 14).
+    pen_of = jax.jit(jax.vmap(sim.penetration, in_axes=(None, 0)))
+    pen = np.concatenate(
+        [
+            np.asarray(pen_of(bank, jax.tree.map(lambda x, i=i: x[i : i + 256], state)))
+            for i in range(0, batch, 256)
+        ]
+    )
     dev = jax.devices()[0]
     return {
         "backend": "mjx",
