@@ -20,28 +20,16 @@ import numpy as np
 from coronarybench.cli.bench import random_actions
 from coronarybench.datasets import load_tree
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire, make_case
-from coronarybench.sim.neighbours import distinct_radii
 from coronarybench.sim.walls import place_local_pieces, placement_options
 
 
-def placement_args(sim: CpuSim) -> tuple[tuple, dict]:
-    """The arguments of CpuSim._place_walls' placement call at the current pose."""
-    case, pool, t = sim.case, sim.scene.pool, sim.time
+def placement_args(sim: CpuSim) -> tuple:
+    """CpuSim's placement arguments at the current pose (its samples, as _place_walls)."""
+    pool = sim.scene.pool
     start, direction = sim.segment_frames()
     along = sim._fractions * sim._seg_len[pool.segment][:, None]
     samples = start[pool.segment][:, None, :] + along[..., None] * direction[pool.segment][:, None]
-    idx = sim._cand
-    args = (
-        samples,
-        sim._fractions,
-        direction[pool.segment],
-        case.centers_at(t, idx),
-        distinct_radii(idx, case.radii),
-        case.tangents[idx],
-        case.catheter_at(t),
-        sim.scene.chain.radius,
-    )
-    return args, placement_options(sim.config)
+    return sim.placement_inputs(sim.time, samples, direction[pool.segment])
 
 
 def main() -> None:
@@ -57,7 +45,7 @@ def main() -> None:
     sim = CpuSim(scene, case=make_case(load_tree(args.case), motion, config))
     for a in random_actions(np.random.default_rng(0), args.steps):
         sim.step(a)
-    call, options = placement_args(sim)
+    call, options = placement_args(sim), placement_options(sim.config)
     spent = dict.fromkeys(blends, 0.0)
     for _ in range(args.repeats):
         for b in blends:

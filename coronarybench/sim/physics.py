@@ -152,6 +152,21 @@ class CpuSim:
         return bool(finite and bad == 0)
 
     # ----------------------------------------------------------------- walls
+    def placement_inputs(self, t: float, samples: np.ndarray, directions: np.ndarray) -> tuple:
+        """place_local_pieces' positional arguments for wire samples (P, S, 3) and segment
+        directions (P, 3) at time t, on the current candidate balls."""
+        case, idx = self.case, self._cand
+        return (
+            samples,
+            self._fractions,
+            directions,
+            case.centers_at(t, idx),
+            distinct_radii(idx, case.radii),
+            case.tangents[idx],
+            case.catheter_at(t),
+            self.scene.chain.radius,
+        )
+
     def _place_walls(self, t: float) -> None:
         case = self.case
         cath = case.catheter_at(t)
@@ -179,18 +194,8 @@ class CpuSim:
                 self._cand = case.neighbours[self._anchor]
             self._since_refresh = 0
         self._since_refresh += 1
-        idx = self._cand
-        centers = case.centers_at(t, idx)
         pos, quat, _, _ = place_local_pieces(
-            samples,
-            self._fractions,
-            direction[seg],
-            centers,
-            distinct_radii(idx, case.radii),
-            case.tangents[idx],
-            cath,
-            self.scene.chain.radius,
-            **placement_options(self.config),
+            *self.placement_inputs(t, samples, direction[seg]), **placement_options(self.config)
         )
         self.data.mocap_pos[self._wall_mocap] = pos
         self.data.mocap_quat[self._wall_mocap] = quat
