@@ -2,6 +2,7 @@
 
     python benchmarks/mjx_step_cost.py --cases 100 --batch 4096 --steps 5
     python benchmarks/mjx_step_cost.py --programs sim,nav --batch 8      # CPU: ratios only
+    python benchmarks/mjx_step_cost.py --programs mjx --set sim_cone=pyramidal  # a variant
 
 Programs, each compiled ahead of time (compile timed apart) and vmapped over `--batch` envs of
 the first `--cases` synthetic training cases, bank of cases passed as an argument:
@@ -12,7 +13,16 @@ the first `--cases` synthetic training cases, bank of cases passed as an argumen
 - ``chunk``: ``lax.scan`` of `--length` wrapped steps (the training loop's and
   benchmarks/mjx_stability.py's shape), per control step.
 
-Prints a markdown row per program: compile s, ms per control step, control steps/s.
+and the parts of one substep (the body of `sim`'s scan), to see where compile and run time go:
+
+- ``substep``: `MjxSim.substep` (catheter pose, wall placement, `mjx.step`, segment forces);
+- ``place``: the wall placement alone (`MjxSim._placement`: chain kinematics, candidate
+  refresh, `walls.place_local_pieces`);
+- ``mjx``: `mjx.step` alone (the catheter written into the model, as the substep does);
+- ``forces``: the per-segment contact-force maximum alone.
+
+Prints a markdown row per program: compile s, HLO size, ms per call, and control steps/s
+(for the substep parts: as if every substep of a control step cost that call).
 """
 
 from __future__ import annotations
@@ -29,8 +39,18 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--batch", type=int, default=4096)
     p.add_argument("--steps", type=int, default=5, help="timed calls per program")
     p.add_argument("--length", type=int, default=4, help="wrapped steps per chunk")
-    p.add_argument("--programs", default="sim,nav,wrapped,chunk")
+    p.add_argument(
+        "--programs", default="sim,nav,wrapped,chunk", help="also: substep,place,mjx,forces"
+    )
     p.add_argument("--schedule", choices=["episode", "control"], default="control")
+    p.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        help="task config override key=value (sim_<field> for SimConfig), e.g. sim_cone=pyramidal",
+    )
+    p.add_argument("--lower-only", action="store_true", help="HLO sizes only: no compile, no run")
     args = p.parse_args(argv)
 
     from coronarybench.sim.mjx_xla import cpu_backend_env
@@ -40,11 +60,17 @@ def main(argv: list[str] | None = None) -> None:
     import jax.numpy as jnp
 
     from coronarybench.cli.bench import versions
+    from coronarybench.cli.run import _overrides
+    from coronarybench.sim.mjx_contacts import segment_forces
+    from coronarybench.sim.mjx_xla import MATMUL_PRECISION
     from coronarybench.tasks.coronary_nav_mjx import CoronaryNavMjx
     from coronarybench.tasks.functional import with_env_arrays, wrap_for_training
 
     env = CoronaryNavMjx(
-        dataset="synthetic", n_cases=args.cases, sim_options={"schedule": args.schedule}
+        dataset="synthetic",
+        n_cases=args.cases,
+        sim_options={"schedule": args.schedule},
+        **_overrides(tuple(args.settings)),
     )
     train = wrap_for_training(env, args.batch)
     key = jax.random.PRNGKey(0)
@@ -58,12 +84,30 @@ def main(argv: list[str] | None = None) -> None:
     def chunk(s, a):
         return jax.lax.scan(lambda c, _: (train.step(c, a), None), s, None, length=args.length)[0]
 
+    sim = env.sim
+    parts = {
+        "substep": lambda c, s: sim.substep(c, s.replace(data=None), s.data, jnp.int32(0)),
+        "place": lambda c, s: sim._placement(c, s, s.data, sim.time(s), jnp.bool_(True)),
+        "mjx": lambda c, s: sim._mjx.step(*sim._at(c, s.data, sim.time(s))[:2]),
+        "forces": lambda c, s: segment_forces(sim.mx, s.data, sim.geom_segment, sim.n_segments),
+    }
+
+    def part(fn):
+        def program(bank, st, a):
+            with jax.default_matmul_precision(MATMUL_PRECISION):
+                return jax.vmap(lambda s: fn(bank.cases.case(s.case), s))(st)
+
+        return program
+
+    per_substep = 1.0 / env.sim.config.substeps
     programs = {
         "sim": (sim_step, wrapped_state.data.sim, 1),
         "nav": (with_env_arrays(env, jax.vmap(env.step))[0], wrapped_state, 1),
         "wrapped": (with_env_arrays(env, train.step)[0], wrapped_state, 1),
         "chunk": (with_env_arrays(env, chunk)[0], wrapped_state, args.length),
+        **{k: (part(f), wrapped_state.data.sim, per_substep) for k, f in parts.items()},
     }
+    feeds_back = ("sim", "wrapped", "chunk")  # output is the next input
     dev = jax.devices()[0]
     v = versions()
     print(
@@ -71,21 +115,28 @@ def main(argv: list[str] | None = None) -> None:
         f"mujoco-mjx {v.get('mujoco-mjx')}, commit {v.get('commit')}\n"
         f"Command: python benchmarks/mjx_step_cost.py {' '.join(argv or sys.argv[1:])}\n"
         f"{env.n_cases} cases, {args.batch} envs, schedule {args.schedule}\n\n"
-        "| program | compile (s) | ms per control step | control steps/s |\n|---|---:|---:|---:|",
+        "| program | compile (s) | HLO (M chars) | ms per call | control steps/s |\n"
+        "|---|---:|---:|---:|---:|",
         flush=True,
     )
     for name in args.programs.split(","):
         fn, state, per_call = programs[name]
         t0 = time.perf_counter()
-        compiled = jax.jit(fn).lower(arrays, state, action).compile()
+        lowered = jax.jit(fn).lower(arrays, state, action)
+        if args.lower_only:
+            print(f"| {name} | - | {len(lowered.as_text()) / 1e6:.2f} | - | - |", flush=True)
+            continue
+        compiled = lowered.compile()
         compile_s = time.perf_counter() - t0
+        hlo = len(lowered.as_text()) / 1e6
         out = jax.block_until_ready(compiled(arrays, state, action))  # warm-up
         t0 = time.perf_counter()
         for _ in range(args.steps):
-            out = compiled(arrays, out if name != "nav" else state, action)
+            out = compiled(arrays, out if name in feeds_back else state, action)
         jax.block_until_ready(out)
-        ms = 1e3 * (time.perf_counter() - t0) / (args.steps * per_call)
-        print(f"| {name} | {compile_s:.1f} | {ms:.1f} | {1e3 * args.batch / ms:,.0f} |", flush=True)
+        ms = 1e3 * (time.perf_counter() - t0) / args.steps
+        rate = 1e3 * args.batch * per_call / ms
+        print(f"| {name} | {compile_s:.1f} | {hlo:.2f} | {ms:.1f} | {rate:,.0f} |", flush=True)
 
 
 if __name__ == "__main__":

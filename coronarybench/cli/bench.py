@@ -261,11 +261,13 @@ def sim(
     if backend == "cpu":
         out = bench_cpu(spec, steps, config, seed, warmup)
     else:
-        from coronarybench.sim.mjx_xla import cpu_backend_env
+        from coronarybench.sim.mjx_xla import cpu_backend_env, enable_compilation_cache
 
         os.environ.update(cpu_backend_env())  # before JAX starts its backend
+        cache = enable_compilation_cache()
         opts = {"schedule": schedule, "wall_every": wall_every}
         out = bench_mjx(spec, batch, steps, config, seed, opts, profile_dir, warmup)
+        out["compilation_cache"] = cache  # compile_s is a cache load when the entry exists
     out.update({"case": spec, "sim_config": asdict(config), "versions": versions()})
     if as_json:
         click.echo(json.dumps(out, indent=1, default=str))
@@ -284,3 +286,5 @@ def sim(
         f"  jax {v.get('jax')} (jaxlib {v.get('jaxlib')}), mujoco {v.get('mujoco')}, "
         f"mujoco-mjx {v.get('mujoco-mjx')}, python {v.get('python')}"
     )
+    if backend == "mjx":
+        click.echo(f"  compilation cache: {out['compilation_cache'] or 'off'}")

@@ -184,9 +184,10 @@ def run(
     --backend mjx evaluates batches of episodes on the MJX env (the expert is CPU-only).
     """
     if backend == "mjx" or train_steps is not None:
-        from coronarybench.sim.mjx_xla import cpu_backend_env
+        from coronarybench.sim.mjx_xla import cpu_backend_env, enable_compilation_cache
 
         os.environ.update(cpu_backend_env())  # before JAX starts its backend
+        enable_compilation_cache()  # a second run loads the compiled MJX programs
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 

@@ -2,7 +2,8 @@
 
 `cpu_backend_env` gives the environment variables a process needs before its JAX backend starts
 (XLA_FLAGS from `cpu_xla_flags`, and NPROC; tests and benchmarks pass them to a subprocess);
-`MATMUL_PRECISION` wraps MjxSim's reset and step traces.
+`MATMUL_PRECISION` wraps MjxSim's reset and step traces; `enable_compilation_cache` keeps the
+CLI's compiled programs on disk.
 """
 
 from __future__ import annotations
@@ -45,6 +46,45 @@ def cpu_backend_env(environ: dict[str, str] | None = None) -> dict[str, str]:
     """
     env = os.environ if environ is None else environ
     return {"XLA_FLAGS": cpu_xla_flags(env), "NPROC": env.get("NPROC", "1")}
+
+
+CACHE_ENV = "CORONARYBENCH_COMPILE_CACHE"
+_CACHE_OFF = ("0", "off", "false", "none", "no")
+
+
+def compilation_cache_dir(environ: dict[str, str] | None = None) -> str | None:
+    """Where the CLI keeps compiled XLA programs, or None when the cache is off.
+
+    `$CORONARYBENCH_COMPILE_CACHE` (a directory, or off/0/false/none), else JAX's own
+    `$JAX_COMPILATION_CACHE_DIR`, else `$XDG_CACHE_HOME/coronarybench/xla` (`~/.cache/...`).
+    """
+    env = os.environ if environ is None else environ
+    choice = env.get(CACHE_ENV, "").strip()
+    if choice.lower() in _CACHE_OFF:
+        return None
+    if choice:
+        return os.path.expanduser(choice)
+    if env.get("JAX_COMPILATION_CACHE_DIR"):
+        return env["JAX_COMPILATION_CACHE_DIR"]
+    base = env.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "coronarybench", "xla")
+
+
+def enable_compilation_cache(environ: dict[str, str] | None = None) -> str | None:
+    """Turn on JAX's persistent compilation cache at `compilation_cache_dir`; return the dir.
+
+    An MJX control step takes minutes to compile (197 s on an H100, ~60 s on a 2-core CPU);
+    with the cache a second run with the same program, shapes, device and versions loads it
+    instead. JAX keys entries by the program and the compile environment, and only programs
+    that took over `jax_persistent_cache_min_compile_time_secs` (1 s) to compile are kept.
+    Call before the first compile; importing jax here does not start a backend.
+    """
+    path = compilation_cache_dir(environ)
+    if path is not None:
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", path)
+    return path
 
 
 def _jaxlib_version() -> tuple[int, int]:

@@ -46,12 +46,8 @@ def test_bench_bad_input_exits_2(extra, cli):
     assert code == 2 and "error" in err
 
 
-def test_bench_mjx_json():
-    argv = ["bench", "sim", "--backend", "mjx", "--batch", "2", "--steps", "2", "--json"]
-    argv += ["--warmup", "1"]
-    argv += ["--case", "shape:curved;shape:ybif"]
-    argv += ["--sim", "wire_length_mm=20", "--sim", "segment_max_mm=12"]
-    env = dict(os.environ)
+def _bench_mjx(argv: list[str], cache: str) -> dict:
+    env = dict(os.environ, CORONARYBENCH_COMPILE_CACHE=cache)
     env.pop("XLA_FLAGS", None)  # the command sets what MJX needs
     proc = subprocess.run(
         [sys.executable, "-m", "coronarybench.cli", *argv],
@@ -61,7 +57,21 @@ def test_bench_mjx_json():
         timeout=900,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    doc = json.loads(proc.stdout[proc.stdout.index("{") :])
+    return json.loads(proc.stdout[proc.stdout.index("{") :])
+
+
+def test_bench_mjx_json(tmp_path):
+    """The MJX benchmark's report; a second run loads its step from the compilation cache."""
+    argv = ["bench", "sim", "--backend", "mjx", "--batch", "2", "--steps", "2", "--json"]
+    argv += ["--warmup", "1"]
+    argv += ["--case", "shape:curved;shape:ybif"]
+    argv += ["--sim", "wire_length_mm=20", "--sim", "segment_max_mm=12"]
+    cache = tmp_path / "xla"
+    doc = _bench_mjx(argv, str(cache))
+    assert doc["compilation_cache"] == str(cache) and any(cache.iterdir())
+    again = _bench_mjx(argv, str(cache))
+    assert again["compile_s"] < 0.5 * doc["compile_s"]  # loaded, not compiled
+    assert again["max_penetration_mm"] == doc["max_penetration_mm"]  # the same program
     assert doc["backend"] == "mjx" and doc["batch"] == 2 and doc["cases"] == 2
     assert doc["warmup_steps"] == 1 and doc["steps"] == 2
     assert doc["device"].startswith("cpu") and doc["dtype"] == "float32"

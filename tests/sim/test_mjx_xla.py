@@ -1,4 +1,5 @@
-"""The CPU backend environment MJX processes start with (coronarybench.sim.mjx_xla)."""
+"""The CPU backend environment MJX processes start with, and where the CLI caches compiled
+programs (coronarybench.sim.mjx_xla). tests/cli/test_bench_cli.py checks the cache is used."""
 
 from __future__ import annotations
 
@@ -6,7 +7,9 @@ import os
 import subprocess
 import sys
 
-from coronarybench.sim.mjx_xla import cpu_backend_env
+import pytest
+
+from coronarybench.sim.mjx_xla import compilation_cache_dir, cpu_backend_env
 
 # Many batched LAPACK kernels at once: jaxlib 0.10 deadlocks its CPU pool on this when the pool
 # has as many threads as kernels run concurrently (2 cores: it hangs at 0 % CPU).
@@ -23,6 +26,21 @@ def test_backend_env_sets_nproc_and_keeps_callers():
     env = cpu_backend_env({"XLA_FLAGS": "--xla_dump_to=/tmp/x"})
     assert env["NPROC"] == "1" and env["XLA_FLAGS"].startswith("--xla_dump_to=/tmp/x")
     assert cpu_backend_env({"NPROC": "4"})["NPROC"] == "4"
+
+
+def test_compilation_cache_dir_choices():
+    home = os.path.expanduser("~")
+    assert compilation_cache_dir({}) == os.path.join(home, ".cache", "coronarybench", "xla")
+    assert compilation_cache_dir({"XDG_CACHE_HOME": "/c"}) == "/c/coronarybench/xla"
+    assert compilation_cache_dir({"JAX_COMPILATION_CACHE_DIR": "/j"}) == "/j"
+    mine = {"CORONARYBENCH_COMPILE_CACHE": "/mine", "JAX_COMPILATION_CACHE_DIR": "/j"}
+    assert compilation_cache_dir(mine) == "/mine"
+
+
+@pytest.mark.parametrize("off", ["off", "0", "False", "none"])
+def test_compilation_cache_can_be_turned_off(off):
+    env = {"CORONARYBENCH_COMPILE_CACHE": off, "JAX_COMPILATION_CACHE_DIR": "/j"}
+    assert compilation_cache_dir(env) is None
 
 
 def test_batched_lapack_does_not_hang():
