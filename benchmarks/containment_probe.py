@@ -93,7 +93,9 @@ def _substep_line(sim: CpuSim, counter: itertools.count) -> None:
         if pool.f0[q] <= frac <= pool.f1[q]:
             inward = _inward(sim, [q])[0]
             height = (p - data.mocap_pos[sim._wall_mocap[q]]) @ inward
-            out.append(f"piece {q}: n·wall {-inward @ n[0]:+.2f}, above {height:+.3f}")
+            out.append(
+                f"piece {q}: n·wall {-inward @ n[0]:+.2f}, above {height:+.3f}, {_source(sim, q)}"
+            )
     force, top = np.zeros(6), (0.0, "")
     for c in range(data.ncon):  # the largest contact force of this substep, and its piece
         mujoco.mj_contactForce(sim.model, data, c, force)
@@ -114,6 +116,16 @@ def _substep_line(sim: CpuSim, counter: itertools.count) -> None:
         f"  substep {j:2d}: {pen:+.3f} mm at segment {i} ({frac:.2f}); max contact "
         f"{top[0]:.2f} N ({top[1]}); " + "; ".join(out)
     )
+
+
+def _source(sim: CpuSim, q: int) -> str:
+    """Which ball gave piece q its wall: a flip between two balls (a crease of the union of
+    balls, e.g. a side branch's lip) shows as the ball and branch changing substep by substep."""
+    b = int(sim.piece_ball[q])
+    if b < 0:
+        return "catheter"
+    tree = sim.case.tree
+    return f"ball {b} ({tree.branch_names[tree.branch[b]]})"
 
 
 def _inward(sim: CpuSim, pieces: list[int]) -> np.ndarray:

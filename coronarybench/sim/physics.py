@@ -11,6 +11,7 @@ from coronarybench.sim.motion import displacement
 from coronarybench.sim.neighbours import distinct_radii, walk_anchor
 from coronarybench.sim.scene import Case, Scene
 from coronarybench.sim.walls import (
+    Catheter,
     candidate_balls,
     place_local_pieces,
     placement_options,
@@ -93,6 +94,7 @@ class CpuSim:
     def reset(self) -> None:
         self._mj.mj_resetData(self.model, self.data)
         self._cand = None
+        self.piece_ball: np.ndarray | None = None  # local mode: set by each placement
         self._anchor: np.ndarray | None = None
         self._place_walls(0.0)
         self._mj.mj_forward(self.model, self.data)
@@ -152,9 +154,12 @@ class CpuSim:
         return bool(finite and bad == 0)
 
     # ----------------------------------------------------------------- walls
-    def placement_inputs(self, t: float, samples: np.ndarray, directions: np.ndarray) -> tuple:
+    def placement_inputs(
+        self, t: float, samples: np.ndarray, directions: np.ndarray, cath: Catheter | None = None
+    ) -> tuple:
         """place_local_pieces' positional arguments for wire samples (P, S, 3) and segment
-        directions (P, 3) at time t, on the current candidate balls."""
+        directions (P, 3) at time t, on the current candidate balls (`cath`: the catheter at
+        t when the caller has it already)."""
         case, idx = self.case, self._cand
         return (
             samples,
@@ -163,7 +168,7 @@ class CpuSim:
             case.centers_at(t, idx),
             distinct_radii(idx, case.radii),
             case.tangents[idx],
-            case.catheter_at(t),
+            case.catheter_at(t) if cath is None else cath,
             self.scene.chain.radius,
         )
 
@@ -194,8 +199,12 @@ class CpuSim:
                 self._cand = case.neighbours[self._anchor]
             self._since_refresh = 0
         self._since_refresh += 1
-        pos, quat, _, _ = place_local_pieces(
-            *self.placement_inputs(t, samples, direction[seg]), **placement_options(self.config)
+        pos, quat, _, src = place_local_pieces(
+            *self.placement_inputs(t, samples, direction[seg], cath),
+            **placement_options(self.config),
         )
         self.data.mocap_pos[self._wall_mocap] = pos
         self.data.mocap_quat[self._wall_mocap] = quat
+        # The tree node whose ball gave each piece its wall (-1: the catheter), for diagnostics.
+        ball = np.take_along_axis(self._cand, np.maximum(src, 0)[:, None], axis=1)[:, 0]
+        self.piece_ball = np.where(src >= 0, ball, -1)

@@ -27,6 +27,7 @@ EXACT_STEPS = 23
 EXACT_TOL_MM = 1e-3
 PARITY_TOL_MM = 1.0
 LOAD_RTOL = 2e-3  # per-segment control-step loads over the exact phase (see the parity test)
+PLACEMENT_TOL_MM = 1e-6  # one wire pose placed by both backends (see the parity test)
 
 
 def _isolated(func: str, x64: bool = False, timeout: int = 1200) -> dict:
@@ -133,6 +134,7 @@ def parity(margin_mm: str = "0", tolerance: str = "1e-8", blend_mm: str = "") ->
     import mujoco
 
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
+    from coronarybench.sim.neighbours import candidate_count
 
     assert jnp.zeros(1).dtype == jnp.float64
     # mjx_solver "": MJX runs CPU MuJoCo's Newton at 1e-8 (implementation parity). The
@@ -203,7 +205,21 @@ def parity(margin_mm: str = "0", tolerance: str = "1e-8", blend_mm: str = "") ->
         load = control_step_load(np, np.asarray(acc), scene.config.force_cap_n * MODEL_FORCE_PER_N)
         peak_cpu.append(load.tolist())
         peak_mjx.append(np.asarray(state.seg_force).tolist())
+    # Both placements of the last CPU wire pose, candidates refreshed by both at that pose.
+    t = cpu.time + scene.config.timestep
+    cpu._since_refresh = cpu._refresh
+    cpu._place_walls(t)
+    c = sim._s.cath_mocap
+    frames = sim.chain_frames(
+        *(jnp.asarray(x) for x in (cpu.data.qpos, cpu.data.mocap_pos[c], cpu.data.mocap_quat[c]))
+    )
+    k = candidate_count(config, bank.neighbours, sim.n_candidates, bank.max_nodes)
+    cand = jnp.zeros((sim.n_pieces, k), jnp.int32)
+    place = jax.jit(sim.place_walls)
+    pos = np.asarray(place(bank.case(0), frames, jnp.asarray(t), cand, jnp.bool_(True))[0])
+    want = cpu.data.mocap_pos[sim._s.wall_mocap]
     return {
+        "placement_mm": float(np.abs(pos - want).max()),
         "divergence_mm": div,
         "pen_cpu": pen_cpu,
         "pen_mjx": pen_mjx,
@@ -272,6 +288,9 @@ def test_parity_with_cpu_mujoco_float64():
     np.testing.assert_allclose(p_mjx[:EXACT_STEPS], p_cpu[:EXACT_STEPS], rtol=LOAD_RTOL, atol=1e-3)
     assert div.max() < PARITY_TOL_MM
     assert max(out["pen_mjx"]) < 0.2  # MJX keeps the wire inside as CPU does
+    # One wire pose (the CPU's last, in contact), placed by both: the same planes up to
+    # round-off (measured 2.7e-10 mm; 5e-10 at step 16); the episodes part by the solvers.
+    assert out["placement_mm"] < PLACEMENT_TOL_MM
 
 
 if __name__ == "__main__":

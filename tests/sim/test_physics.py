@@ -77,6 +77,21 @@ def test_random_actions_stay_inside_moving_lumen():
             assert sim.is_finite(), f"{tree.name}: unstable at step {k}"
             worst = max(worst, sim.penetration())
         assert worst <= 0.2, f"{tree.name}: wire {worst:.3f} mm outside the lumen"
+        _check_piece_sources(sim)
+
+
+def _check_piece_sources(sim: CpuSim) -> None:
+    """CpuSim.piece_ball names the ball each placed piece's wall point lies on (measured
+    within 0.015 mm on the Y bifurcation; a wrong ball is millimetres off)."""
+    ball = sim.piece_ball
+    pos = sim.data.mocap_pos[sim._wall_mocap]
+    start, _ = sim.segment_frames()
+    placed = np.linalg.norm(pos - start[sim.scene.pool.segment], axis=1) < 20.0  # not parked
+    on_ball = placed & (ball >= 0)
+    assert on_ball.any() and np.all(ball < sim.case.tree.n_nodes)
+    centers, radii = sim.case.centers_at(sim.time)[ball[on_ball]], sim.case.radii[ball[on_ball]]
+    off = np.abs(np.linalg.norm(pos[on_ball] - centers, axis=1) - radii)
+    assert off.max() < 0.05, f"{sim.case.tree.name}: a wall point {off.max():.3f} mm off its ball"
 
 
 @pytest.fixture(scope="module")
