@@ -93,11 +93,7 @@ def main(argv: list[str] | None = None) -> None:
         counts = {name: jnp.sum(m[name]) for name in keys}
         counts["outside_0.2mm"] = jnp.sum(jnp.nan_to_num(pen, nan=0.0) > 0.2)
         counts["episodes"] = jnp.sum(state.done)
-        # CG iterations of each env's last substep: a vmapped solve runs until the slowest
-        # env of the batch is done, so the batch max is what every env pays for.
-        niter = state.data.sim.data._impl.solver_niter
-        solver = {"mean": jnp.mean(niter), "max": jnp.max(niter)}
-        stats = {"max_pen": jnp.nanmax(pen), "counts": counts, "solver": solver}
+        stats = {"max_pen": jnp.nanmax(pen), "counts": counts}
         return (state, a, key, k + 1), stats
 
     key = jax.random.PRNGKey(args.seed)
@@ -120,7 +116,6 @@ def main(argv: list[str] | None = None) -> None:
     n_calls = max(2, int(np.ceil(args.total / (args.batch * args.chunk))))
     totals = {k: 0 for k in (*keys, "outside_0.2mm", "episodes")}
     max_pen = -np.inf
-    niter_mean, niter_max = [], []  # per control step: over envs, and the batch's slowest
 
     def count(stats) -> None:  # every chunk counts, the untimed warm-up ones too
         nonlocal max_pen
@@ -128,8 +123,6 @@ def main(argv: list[str] | None = None) -> None:
         for k in totals:
             totals[k] += int(np.sum(c["counts"][k]))
         max_pen = max(max_pen, float(np.nanmax(c["max_pen"])))
-        niter_mean.extend(np.asarray(c["solver"]["mean"]).tolist())
-        niter_max.extend(np.asarray(c["solver"]["max"]).tolist())
 
     warm_s = []  # two untimed chunks (first-run allocation, autotuned kernels)
     for _ in range(2):
@@ -189,19 +182,6 @@ def main(argv: list[str] | None = None) -> None:
         f"{100.0 * totals['sim_error'] / steps:.4f} % | "
         f"{100.0 * totals['sim_error'] / max(totals['episodes'], 1):.2f} % |"
     )
-    cap = env.sim.model.opt.iterations
-    solver = {
-        "cap": int(cap),
-        "mean": float(np.mean(niter_mean)),
-        "batch_max_mean": float(np.mean(niter_max)),
-        "batch_max_at_cap": float(np.mean(np.asarray(niter_max) >= cap)),
-    }
-    print(
-        f"\nSolver iterations of each control step's last substep (cap {cap}): mean over envs "
-        f"{solver['mean']:.1f}, the batch's slowest env {solver['batch_max_mean']:.1f} on average "
-        f"(at the cap in {100 * solver['batch_max_at_cap']:.0f} % of control steps); a vmapped "
-        "solve costs the slowest env's count for every env."
-    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(
@@ -213,7 +193,6 @@ def main(argv: list[str] | None = None) -> None:
                     "batch": args.batch,
                     "compile_s": compile_s,
                     "wall_s": wall,
-                    "solver_iterations": solver,
                 },
                 f,
                 indent=1,

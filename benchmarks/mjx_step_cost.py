@@ -3,6 +3,7 @@
     python benchmarks/mjx_step_cost.py --cases 100 --batch 4096 --steps 5
     python benchmarks/mjx_step_cost.py --programs sim,nav --batch 8      # CPU: ratios only
     python benchmarks/mjx_step_cost.py --programs mjx --set sim_cone=pyramidal  # a variant
+    python benchmarks/mjx_step_cost.py --programs mjx --lower-only --by-stage   # HLO by stage
 
 Programs, each compiled ahead of time (compile timed apart) and vmapped over `--batch` envs of
 the first `--cases` synthetic training cases, bank of cases passed as an argument:
@@ -28,7 +29,9 @@ Prints a markdown row per program: compile s, HLO size, ms per call, and control
 from __future__ import annotations
 
 import argparse
+import collections
 import os
+import re
 import sys
 import time
 
@@ -51,6 +54,11 @@ def main(argv: list[str] | None = None) -> None:
         help="task config override key=value (sim_<field> for SimConfig), e.g. sim_cone=pyramidal",
     )
     p.add_argument("--lower-only", action="store_true", help="HLO sizes only: no compile, no run")
+    p.add_argument(
+        "--by-stage",
+        action="store_true",
+        help="with --lower-only: each program's HLO split by JAX name stack (MJX's stages)",
+    )
     args = p.parse_args(argv)
 
     from coronarybench.sim.mjx_xla import cpu_backend_env
@@ -125,6 +133,9 @@ def main(argv: list[str] | None = None) -> None:
         lowered = jax.jit(fn).lower(arrays, state, action)
         if args.lower_only:
             print(f"| {name} | - | {len(lowered.as_text()) / 1e6:.2f} | - | - |", flush=True)
+            if args.by_stage:
+                for stage, share in hlo_by_stage(lowered.as_text(debug_info=True)):
+                    print(f"|   {stage} | | {share:.1%} of the ops' text | | |")
             continue
         compiled = lowered.compile()
         compile_s = time.perf_counter() - t0
@@ -137,6 +148,41 @@ def main(argv: list[str] | None = None) -> None:
         ms = 1e3 * (time.perf_counter() - t0) / args.steps
         rate = 1e3 * args.batch * per_call / ms
         print(f"| {name} | {compile_s:.1f} | {hlo:.2f} | {ms:.1f} | {rate:,.0f} |", flush=True)
+
+
+def hlo_by_stage(text: str, depth: int = 2, top: int = 8) -> list[tuple[str, float]]:
+    """Shares of the StableHLO ops' text (with debug info) by the first `depth` parts of their
+    JAX name stack (e.g. forward/fwd_position: MJX names its pipeline stages), largest first.
+
+    Each op ends in loc(#locN); a loc is a name stack ("jit(f)/vmap(step)/forward/...") or a
+    callsite / file location that refers to other locs, followed until a name stack is found.
+    Transform and control-flow parts (jit, vmap, while, ...) are dropped from the name.
+    """
+    locs = dict(re.findall(r"^#(loc\d+) = loc\((.*)\)$", text, re.M))
+    names: dict[str, str] = {}
+
+    def name_of(loc: str, hops: int = 0) -> str:
+        if loc not in names:
+            v = locs.get(loc, "")
+            m = re.match(r'^"(jit\([^"]*)"', v)
+            refs = re.findall(r"#(loc\d+)", v) if not m and hops < 40 else []
+            names[loc] = (
+                m.group(1)
+                if m
+                else next((n for n in (name_of(r, hops + 1) for r in refs) if n), "")
+            )
+        return names[loc]
+
+    skip = ("jit(", "vmap", "while", "body", "cond", "checkpoint", "remat", "pjit", "scan")
+    size: collections.Counter = collections.Counter()
+    for line in text.splitlines():
+        m = re.search(r"loc\(#(loc\d+)\)\s*$", line)
+        if m is None or line.startswith("#loc"):
+            continue
+        parts = [q for q in name_of(m.group(1)).split("/") if not q.startswith(skip)]
+        size["/".join(parts[:depth]) or "(unnamed)"] += len(line)
+    total = sum(size.values()) or 1
+    return [(k, v / total) for k, v in size.most_common(top)]
 
 
 if __name__ == "__main__":
