@@ -6,7 +6,9 @@
 #                                           # STAB_B / STAB_C: envs / steps per chunk,
 #                                           # NO16K=1: no 16,384-env row, WARM=N: a
 #                                           # WARM_B-env row timed after N untimed steps,
-#                                           # MJX_IT="I L": MJX solver / line-search caps)
+#                                           # MJX_IT="I L": MJX solver / line-search caps,
+#                                           # MJX_SOLVER=Newton: MJX's solver, see
+#                                           # benchmarks/solver_iterations.py)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #
@@ -43,6 +45,10 @@ sim)
     read -r it ls <<< "$MJX_IT"
     IT=(--iterations "$it" --ls-iterations "$ls")
     SETS=(--set "sim_mjx_iterations=$it" --set "sim_mjx_ls_iterations=$ls")
+  fi
+  if [ -n "${MJX_SOLVER:-}" ]; then
+    IT+=(--solver "$MJX_SOLVER")
+    SETS+=(--set "sim_mjx_solver=$MJX_SOLVER")
   fi
   TP="$PY benchmarks/sim_throughput.py --steps 10 --schedule control --no-cpu ${IT[*]}"
   # deeper in an episode a step costs more than right after reset (session 7: two 10-step
