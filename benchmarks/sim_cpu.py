@@ -121,6 +121,18 @@ def _job(job: tuple) -> tuple:
     return (sub, fade, config.timestep, name, chunk, r)
 
 
+def _progress(out: tuple, k: int, n: int) -> tuple:
+    """A line on stderr per finished job, so that a long run that is cut off still reports."""
+    sub, _, _, name, chunk, r = out
+    print(
+        f"[{k}/{n}] {name} substeps {sub} chunk {chunk}: {r['steps']} steps, max pen "
+        f"{r['max_pen']:.3f} mm, {r['n_nan']} NaN",
+        file=sys.stderr,
+        flush=True,
+    )
+    return out
+
+
 def _wire(args: argparse.Namespace):
     """The --wire spec, with --taper overriding its core taper length."""
     wire = load_guidewire(args.wire)
@@ -196,13 +208,16 @@ def main() -> None:
         for name in args.cases.split(",")
         for c in range(n_chunks)
     ]
+    done = []
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(args.workers) as pool:
-            done = list(pool.map(_job, jobs))
+            for out in pool.map(_job, jobs):
+                done.append(_progress(out, len(done) + 1, len(jobs)))
     else:
-        done = [_job(j) for j in jobs]
+        for j in jobs:
+            done.append(_progress(_job(j), len(done) + 1, len(jobs)))
     groups: dict[tuple, list] = {}
     for sub, fade, dt, name, _, r in done:
         groups.setdefault((sub, fade, dt, name), []).append(r)
