@@ -94,7 +94,7 @@ class CpuSim:
     def reset(self) -> None:
         self._mj.mj_resetData(self.model, self.data)
         self._cand = None
-        self.piece_ball: np.ndarray | None = None  # local mode: set by each placement
+        self._piece_src: np.ndarray | None = None  # local mode: set by each placement
         self._anchor: np.ndarray | None = None
         self._place_walls(0.0)
         self._mj.mj_forward(self.model, self.data)
@@ -154,6 +154,16 @@ class CpuSim:
         return bool(finite and bad == 0)
 
     # ----------------------------------------------------------------- walls
+    @property
+    def piece_ball(self) -> np.ndarray | None:
+        """The tree node whose ball gave each piece its wall at the last placement (-1: the
+        catheter); for diagnostics, so derived on demand rather than every substep."""
+        if self._piece_src is None:
+            return None
+        src = self._piece_src
+        ball = np.take_along_axis(self._cand, np.maximum(src, 0)[:, None], axis=1)[:, 0]
+        return np.where(src >= 0, ball, -1)
+
     def placement_inputs(
         self, t: float, samples: np.ndarray, directions: np.ndarray, cath: Catheter | None = None
     ) -> tuple:
@@ -205,6 +215,4 @@ class CpuSim:
         )
         self.data.mocap_pos[self._wall_mocap] = pos
         self.data.mocap_quat[self._wall_mocap] = quat
-        # The tree node whose ball gave each piece its wall (-1: the catheter), for diagnostics.
-        ball = np.take_along_axis(self._cand, np.maximum(src, 0)[:, None], axis=1)[:, 0]
-        self.piece_ball = np.where(src >= 0, ball, -1)
+        self._piece_src = src
