@@ -8,7 +8,9 @@
 #                                           # WARM_B-env row timed after N untimed steps,
 #                                           # MJX_IT="I L": MJX solver / line-search caps,
 #                                           # MJX_SOLVER=Newton: MJX's solver, see
-#                                           # benchmarks/solver_iterations.py)
+#                                           # benchmarks/solver_iterations.py,
+#                                           # STAB_SEED: the random policy's seed,
+#                                           # MJX_LS=while|scan: SimConfig.mjx_line_search)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #
@@ -29,7 +31,7 @@ OUT=${OUT:-gpu_out}
 mkdir -p "$OUT"
 L=$OUT/gpu.log
 T0=$(date +%s)
-step() { local t=$1; shift; echo "=== [$(( $(date +%s) - T0 ))s] timeout $t: $*" | tee -a "$L"; timeout "$t" "$@" 2>&1 | grep -v "import warp\|import mujoco_warp" | tee -a "$L"; }
+step() { local t=$1; shift; echo "=== [$(( $(date +%s) - T0 ))s] timeout $t: $*" | tee -a "$L"; timeout "$t" "$@" 2>&1 | grep --line-buffered -v "import warp\|import mujoco_warp" | tee -a "$L"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$L"
 PY="python3 -P"
 EVAL="--dataset synthetic --split test --targets 3 --trials 2"
@@ -46,6 +48,7 @@ sim)
     IT=(--iterations "$it" --ls-iterations "$ls")
     SETS=(--set "sim_mjx_iterations=$it" --set "sim_mjx_ls_iterations=$ls")
   fi
+  [ -n "${MJX_LS:-}" ] && SETS+=(--set "sim_mjx_line_search=$MJX_LS")
   if [ -n "${MJX_SOLVER:-}" ]; then
     IT+=(--solver "$MJX_SOLVER")
     SETS+=(--set "sim_mjx_solver=$MJX_SOLVER")
@@ -58,7 +61,7 @@ sim)
   # the 100 training cases; stops counting after STAB_S s of chunks (the table says how many
   # ran); STAB_B envs, STAB_C control steps per chunk
   step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch ${STAB_B:-4096} \
-    --chunk ${STAB_C:-10} --schedule control --total 1e6 --max-wall ${STAB_S:-240} \
+    --chunk ${STAB_C:-10} --schedule control --total 1e6 --max-wall ${STAB_S:-240} --seed ${STAB_SEED:-0} \
     "${SETS[@]}" --json "$OUT/stability.json"
   [ -z "${NO16K:-}" ] && step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }

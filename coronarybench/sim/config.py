@@ -42,6 +42,13 @@ class SimConfig:
     # of lax.cond that becomes a select, so each CG iteration costs all ls_iterations.
     mjx_iterations: int = 0
     mjx_ls_iterations: int = 0
+    # "while": MJX's line search traced as a while loop that stops at the batch's slowest
+    # search, "scan": MJX's own scan of all ls_iterations steps (sim/mjx_line_search.py).
+    # Same values; in float32 contact states a search takes 2.7 steps on average and 16 at
+    # most, against the scan's 50 under vmap: 1.75x per batched mjx.step on CPU (8 states),
+    # 157 vs 127 control steps/s over whole episodes at 4,096 envs on an H200
+    # (benchmarks/mjx_solver_iterations.py, mjx_stability.py; benchmarks.md session 16).
+    mjx_line_search: str = "while"
     # Elliptic friction cones. Pyramidal ones at the wire's mu = 0.05 scale each pyramid row's
     # diagA by 2 mu^2, which made the normal ~400x stiffer than solimp asks (cond(M + J'DJ)
     # ~5e8): MJX float32 went non-finite or out of the lumen in 5 of 5 random episodes, and the
@@ -158,6 +165,8 @@ class SimConfig:
             raise InputError("sim config", f"wall_mode must be one of {WALL_MODES}")
         if self.substeps < 1:
             raise InputError("sim config", "substeps must be >= 1")
+        if self.mjx_line_search not in ("while", "scan"):
+            raise InputError("sim config", "mjx_line_search must be 'while' or 'scan'")
         for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):
             if name not in SOLVERS:
                 raise InputError("sim config", f"{field} must be one of {SOLVERS}, got {name!r}")

@@ -21,6 +21,7 @@ here.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +43,7 @@ from coronarybench.sim.mjx_bank import (
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
 from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
+from coronarybench.sim.mjx_line_search import while_line_search
 from coronarybench.sim.mjx_walls import carried_walls, place_walls
 from coronarybench.sim.mjx_xla import (
     CPU_XLA_FLAG,
@@ -292,8 +294,15 @@ class MjxSim:
         As NavSim.reset: CpuSim.reset places the walls for the unrolled wire, then the roll is
         set (the first substep re-places them).
         """
-        with jax.default_matmul_precision(MATMUL_PRECISION):
+        with self._tracing():
             return self._reset(bank, case, roll)
+
+    def _tracing(self) -> contextlib.ExitStack:
+        """What reset and step are traced under: full-float32 dots, MJX's line-search loop."""
+        stack = contextlib.ExitStack()
+        stack.enter_context(jax.default_matmul_precision(MATMUL_PRECISION))
+        stack.enter_context(while_line_search(self.config.mjx_line_search == "while"))
+        return stack
 
     def _reset(self, bank: CaseBank, case: jax.Array, roll: jax.Array) -> SimState:
         case = jnp.asarray(case, jnp.int32)
@@ -356,7 +365,7 @@ class MjxSim:
 
     def step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:
         """One control step: action in [-1, 1]² -> velocity commands, `substeps` mjx.steps."""
-        with jax.default_matmul_precision(MATMUL_PRECISION):
+        with self._tracing():
             return self._step(bank, state, action)
 
     def _step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:
