@@ -144,6 +144,12 @@ class SimConfig:
     # bifurcation met one plane from each; the pinch guard parked one and the wire went
     # through (synthetic test/6: 0.59 mm out, 0.41 mm with the walk).
     geodesic_reach_mm: float = 8.0
+    # How the anchors are found: "greedy" piece by piece from the ostium (walk_anchor), or
+    # "path", all pieces together (path_anchors). Past a side branch's take-off the greedy
+    # walk can follow the branch while the wire runs on: over 10,000 random steps one step of
+    # synthetic test/3 went 4.2 mm out so (benchmarks.md session 16). Opt-in until the
+    # containment table and the expert episodes are rerun with it.
+    geodesic_walk: str = "greedy"
     # Local pool: wall normals blended over the balls within about this much signed distance
     # of the nearest (walls.lumen_wall_source); 0 = the nearest ball's normal. With 0 the
     # nearest ball flipped between the two sides of a crease (a side branch's lip) from one
@@ -165,6 +171,8 @@ class SimConfig:
             raise InputError("sim config", f"wall_mode must be one of {WALL_MODES}")
         if self.substeps < 1:
             raise InputError("sim config", "substeps must be >= 1")
+        if self.geodesic_walk not in ("greedy", "path"):
+            raise InputError("sim config", "geodesic_walk must be 'greedy' or 'path'")
         if self.mjx_line_search not in ("while", "scan"):
             raise InputError("sim config", "mjx_line_search must be 'while' or 'scan'")
         for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):

@@ -48,7 +48,10 @@ def place_walls(
 
     def new_candidates() -> jax.Array:
         mid, c = samples[:, samples.shape[1] // 2], centers_at(case, t)
-        return piece_candidates(mid, c, case.radii, case.node_valid, case.neighbours, k, geodesic)
+        return piece_candidates(
+            mid, c, case.radii, case.node_valid, case.neighbours, k, geodesic,
+            config.geodesic_walk,
+        )  # fmt: skip
 
     cand = jax.lax.cond(refresh, new_candidates, lambda: cand)
     pos, quat, _, src = place_local_pieces(

@@ -82,6 +82,54 @@ def walk_anchor(mid, centers, radii, neighbours, xp=np):
     return jax.lax.scan(step, xp.zeros((), neighbours.dtype), mid)[1]
 
 
+def path_anchors(mid, centers, radii, neighbours, xp=np):
+    """(P,) anchors of all pieces chosen together: the chain of balls b_0..b_P-1, each among
+    the previous one's neighbours (b_0 among the ostium's), that keeps the samples `mid`
+    (P, 3) inside, summed over pieces (cost relu(sd) + 0.01 sd: outside costs, among balls
+    that contain the sample the deeper ones win ties). A dynamic programme over the pieces
+    (Viterbi), N balls x L neighbours per piece.
+
+    walk_anchor decides piece by piece; past a side branch's take-off a sample in the main
+    vessel also lies in the branch's first balls, the walk can follow the branch, and every
+    piece after it takes its wall from the wrong vessel (synthetic test/3, benchmarks.md
+    session 16). Here one ambiguous sample cannot do that: a chain into the branch costs the
+    distal samples that lie outside it. Treats the neighbourhoods as symmetric (b is a
+    neighbour of a iff a is one of b), true of geodesic_neighbours up to its count cut.
+    """
+    sd = xp.linalg.norm(mid[:, None, :] - centers[None], axis=-1) - radii[None]  # (P, N)
+    cost = xp.maximum(sd, 0.0) + 0.01 * sd
+    n = centers.shape[0]
+    big = xp.asarray(1.0e9, cost.dtype)
+    # the walk's virtual start: the ostium (node 0), so b_0 is among its neighbours
+    start = xp.where(xp.arange(n) == 0, xp.asarray(0.0, cost.dtype), big)
+
+    def forward(v, c):
+        # best predecessor of each ball among its neighbours (symmetric neighbourhoods)
+        best = xp.argmin(v[neighbours], axis=1)
+        pred = xp.take_along_axis(neighbours, best[:, None], axis=1)[:, 0]
+        return xp.minimum(v[pred] + c, big), pred
+
+    if xp is np:
+        v, preds = start, []
+        for c in cost:
+            v, pred = forward(v, c)
+            preds.append(pred)
+        out = [int(np.argmin(v))]
+        for pred in preds[:0:-1]:
+            out.append(int(pred[out[-1]]))
+        return np.asarray(out[::-1])
+    import jax
+
+    v, preds = jax.lax.scan(forward, start, cost)
+    last = xp.argmin(v).astype(neighbours.dtype)
+
+    def back(b, pred):
+        return pred[b], b
+
+    first, chain = jax.lax.scan(back, last, preds[1:], reverse=True)
+    return xp.concatenate([first[None], chain])
+
+
 def distinct_radii(cand, radii, xp=np):
     """radii[cand] with geodesic_neighbours' padding (copies of a row's first entry, the anchor)
     made -1e6, so that no copy is ever the nearest or weighs in a blended normal."""
@@ -90,14 +138,18 @@ def distinct_radii(cand, radii, xp=np):
     return xp.where(copy, -1.0e6, radii[cand])
 
 
-def piece_candidates(mid, centers, radii, valid, neighbours, k: int, geodesic: bool):
+def piece_candidates(
+    mid, centers, radii, valid, neighbours, k: int, geodesic: bool, walk: str = "greedy"
+):
     """(P, K) int32 candidate balls of each piece in JAX (MjxSim): its anchor's neighbours
-    (walk_anchor) or, without the walk, the k balls nearest its middle sample in space."""
+    (walk_anchor, or path_anchors for walk "path") or, without the walk, the k balls nearest
+    its middle sample in space."""
     import jax
     import jax.numpy as jnp
 
     if geodesic:
-        return neighbours[walk_anchor(mid, centers, radii, neighbours, jnp)]
+        anchors = path_anchors if walk == "path" else walk_anchor
+        return neighbours[anchors(mid, centers, radii, neighbours, jnp)]
     dist = jnp.linalg.norm(mid[:, None, :] - centers[None], axis=-1) - radii[None]
     dist = jnp.where(valid[None], dist, jnp.inf)
     return jax.lax.top_k(-dist, k)[1].astype(jnp.int32)

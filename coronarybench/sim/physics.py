@@ -8,7 +8,7 @@ import numpy as np
 
 from coronarybench.errors import InputError
 from coronarybench.sim.motion import displacement
-from coronarybench.sim.neighbours import distinct_radii, walk_anchor
+from coronarybench.sim.neighbours import distinct_radii, path_anchors, walk_anchor
 from coronarybench.sim.scene import Case, Scene
 from coronarybench.sim.walls import (
     Catheter,
@@ -205,7 +205,8 @@ class CpuSim:
                     mid, case.centers_at(t), case.radii, self._n_candidates
                 )
             else:  # walk each piece's anchor along the tree; its neighbourhood are candidates
-                self._anchor = walk_anchor(mid, case.centers_at(t), case.radii, case.neighbours)
+                walk = path_anchors if self.config.geodesic_walk == "path" else walk_anchor
+                self._anchor = walk(mid, case.centers_at(t), case.radii, case.neighbours)
                 self._cand = case.neighbours[self._anchor]
             self._since_refresh = 0
         self._since_refresh += 1

@@ -79,16 +79,20 @@ def test_case_bank_matches_case_arrays():
             np.testing.assert_allclose(np.asarray(sd), c.signed_distance(pts, t), atol=2e-4)
 
 
-@pytest.mark.parametrize("geodesic", [True, False])
+@pytest.mark.parametrize("geodesic", ["greedy", "path", ""])
 def test_place_walls_matches_cpu_sim(geodesic):
     """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's,
-    with the geodesic candidates (the default) and with the nearest balls in space."""
+    with the geodesic candidates (the default greedy walk, and the walk chosen over all
+    pieces) and with the nearest balls in space."""
     import jax.numpy as jnp
 
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
     from coronarybench.sim.neighbours import candidate_count
 
-    config = SimConfig() if geodesic else SimConfig(geodesic_reach_mm=0.0)
+    if geodesic:
+        config = SimConfig(geodesic_walk=geodesic)
+    else:
+        config = SimConfig(geodesic_reach_mm=0.0)
     scene = build_scene(None, load_guidewire("workhorse"), None, config)
     case = make_case(shapes.curved_tube(), MotionSpec(), scene.config)
     cpu = CpuSim(scene, case=case)

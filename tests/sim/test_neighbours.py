@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from coronarybench.sim.neighbours import geodesic_neighbours, walk_anchor
+from coronarybench.sim.neighbours import geodesic_neighbours, path_anchors, walk_anchor
 from coronarybench.sim.walls import candidate_balls, place_local_pieces
 from coronarybench.vessels import shapes
 
@@ -78,3 +78,40 @@ def test_anchor_stays_in_its_branch_across_a_septum():
         assert worst[0] > 0.0  # outside the lumen either way
         ball = cand[0, src[0]]
         assert np.sign(tree.points[ball, 1]) == branch_sign
+
+
+def _take_off():
+    """0: trunk; 1, 4: a side branch (off +y); 2, 3: the main vessel on along x. The second
+    sample lies in the side branch's first ball (first in the trunk's neighbour row), deeper
+    than in the main vessel's; the third only in the main vessel's next ball."""
+    centers = np.array([[0, 0, 0], [1.5, 1.0, 0], [2.0, 0, 0], [4.0, 0, 0], [2.2, 3.0, 0.0]])
+    radii = np.array([1.5, 1.4, 1.5, 1.5, 1.0])
+    neighbours = np.array([[0, 1, 2, 0], [1, 0, 4, 1], [2, 0, 3, 2], [3, 2, 3, 3], [4, 1, 4, 4]])
+    mid = np.array([[0.0, 0, 0], [1.7, 0.6, 0], [4.2, 0, 0]])
+    return centers, radii, neighbours, mid
+
+
+def test_path_anchors_keep_the_wire_out_of_a_side_branch_take_off():
+    """The piece-by-piece walk takes the side branch's ball for the second sample (it is
+    first in the row and contains it), and the third piece's candidates then miss the wire;
+    the chain chosen over all pieces stays in the main vessel (synthetic test/3)."""
+    centers, radii, neighbours, mid = _take_off()
+    sd = np.linalg.norm(mid[1] - centers[[1, 2]], axis=1) - radii[[1, 2]]
+    assert np.all(sd < 0) and sd[0] < sd[1]  # in both balls, deeper in the side branch's
+    assert walk_anchor(mid, centers, radii, neighbours).tolist() == [0, 1, 1]
+    assert path_anchors(mid, centers, radii, neighbours).tolist() == [0, 2, 3]
+
+
+def test_path_anchors_are_the_same_in_jax():
+    import jax.numpy as jnp
+
+    centers, radii, neighbours, mid = _take_off()
+    tree = _narrow_y()
+    nb = geodesic_neighbours(tree.parent, tree.points, 8.0, 64)
+    line = np.array([[x, 0.2 * np.sin(x), 0.0] for x in np.arange(0.0, 30.0, 2.0)])  # trunk
+    for args in ((mid, centers, radii, neighbours), (line, tree.points, tree.radii, nb)):
+        ref = path_anchors(*args)
+        j = [jnp.asarray(a) for a in args[:3]] + [jnp.asarray(args[3], jnp.int32)]
+        np.testing.assert_array_equal(np.asarray(path_anchors(*j, xp=jnp)), ref)
+    sd = np.linalg.norm(line - tree.points[ref], axis=1) - tree.radii[ref]
+    assert np.all(sd < 0)  # the second case: a chain of balls that contain the samples
