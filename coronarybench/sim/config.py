@@ -44,9 +44,9 @@ class SimConfig:
     mjx_ls_iterations: int = 0
     # "while": MJX's line search traced as a while loop that stops at the batch's slowest
     # search, "scan": MJX's own scan of all ls_iterations steps (sim/mjx_line_search.py).
-    # Same values; in float32 contact states a search takes 2.7 steps on average and 16 at
-    # most, against the scan's 50 under vmap: 1.75x per batched mjx.step on CPU (8 states),
-    # 157 vs 127 control steps/s over whole episodes at 4,096 envs on an H200
+    # Same values; in float32 contact states a search takes 1.0 steps on average and 5 at
+    # most, against the scan's 50 under vmap: 2.9x per batched mjx.step on CPU (8 states),
+    # 157 vs 127 control steps/s over whole episodes at 4,096 envs on an H200 (two seeds)
     # (benchmarks/mjx_solver_iterations.py, mjx_stability.py; benchmarks.md session 16).
     mjx_line_search: str = "while"
     # Elliptic friction cones. Pyramidal ones at the wire's mu = 0.05 scale each pyramid row's
