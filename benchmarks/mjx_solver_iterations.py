@@ -205,10 +205,10 @@ def main() -> None:
             np.linalg.norm(np.asarray(q, np.float64) - r) / np.linalg.norm(r)
             for q, r in zip(np.asarray(out.qacc), ref, strict=True)
         ]
-        cap = config.mjx_iteration_caps[0]
+        limit = config.mjx_iteration_caps[0]
         print(
             f"| {solver} | {tol} | {ls} | {compile_s:.0f} | {niter.mean():.1f} / {niter.max()} "
-            f"| {np.mean(niter >= cap):.0%} | {lsteps.mean():.1f} / {lsteps.max()} "
+            f"| {np.mean(niter >= limit):.0%} | {lsteps.mean():.1f} / {lsteps.max()} "
             f"| {np.median(err):.1e} / {np.max(err):.1e} "
             f"| {np.mean([d.nefc for d in datas]):.0f} | {ms:.1f} |",
             flush=True,

@@ -7,7 +7,8 @@ Drives the random policy of sim_cpu.py for `--steps` control steps (so the wire 
 tree and touching walls), then times CpuSim's placement call (`walls.place_local_pieces` on the
 candidate balls) for each `SimConfig.wall_blend_mm` value, interleaved so that a shared
 machine's load affects all alike, and one control step of the simulation for scale. Prints
-milliseconds per call and the ratio to blend 0 (CPU ratios only; absolute times are noisy).
+milliseconds per call and the ratio to blend 0 (CPU ratios only; absolute times are noisy),
+then the candidate refresh's anchor walk for each `SimConfig.geodesic_walk`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from coronarybench.cli.bench import random_actions
 from coronarybench.datasets import load_tree
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire, make_case
+from coronarybench.sim.neighbours import anchor_walk
 from coronarybench.sim.walls import place_local_pieces, placement_options
 
 
@@ -70,6 +72,18 @@ def main() -> None:
         ms = spent[b] / args.repeats * 1e3
         share = 100.0 * ms * per_step / (ctrl * 1e3)
         print(f"| {b:g} | {ms:.3f} | {spent[b] / base:.2f} | {share:.0f} % |")
+    # The candidate refresh (every `refresh` placements): the anchor walks of geodesic_walk.
+    mid = call[0][:, call[0].shape[1] // 2]
+    centers, case = sim.case.centers_at(sim.time), sim.case
+    print("\n| geodesic_walk | ms per candidate refresh | per control step (% of it) |")
+    print("|---|---:|---:|")
+    for name in ("greedy", "path"):
+        t0 = time.perf_counter()
+        for _ in range(args.repeats):
+            anchor_walk(name)(mid, centers, case.radii, case.neighbours)
+        ms = (time.perf_counter() - t0) / args.repeats * 1e3
+        share = 100.0 * ms * per_step / sim._refresh / (ctrl * 1e3)
+        print(f"| {name} | {ms:.2f} | {share:.0f} % |")
 
 
 if __name__ == "__main__":

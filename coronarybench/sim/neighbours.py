@@ -130,6 +130,12 @@ def path_anchors(mid, centers, radii, neighbours, xp=np):
     return xp.concatenate([first[None], chain])
 
 
+def anchor_walk(name: str):
+    """The anchor function of SimConfig.geodesic_walk: "greedy" walk_anchor, "path"
+    path_anchors."""
+    return path_anchors if name == "path" else walk_anchor
+
+
 def distinct_radii(cand, radii, xp=np):
     """radii[cand] with geodesic_neighbours' padding (copies of a row's first entry, the anchor)
     made -1e6, so that no copy is ever the nearest or weighs in a blended normal."""
@@ -148,8 +154,7 @@ def piece_candidates(
     import jax.numpy as jnp
 
     if geodesic:
-        anchors = path_anchors if walk == "path" else walk_anchor
-        return neighbours[anchors(mid, centers, radii, neighbours, jnp)]
+        return neighbours[anchor_walk(walk)(mid, centers, radii, neighbours, jnp)]
     dist = jnp.linalg.norm(mid[:, None, :] - centers[None], axis=-1) - radii[None]
     dist = jnp.where(valid[None], dist, jnp.inf)
     return jax.lax.top_k(-dist, k)[1].astype(jnp.int32)

@@ -8,7 +8,7 @@ import numpy as np
 
 from coronarybench.errors import InputError
 from coronarybench.sim.motion import displacement
-from coronarybench.sim.neighbours import distinct_radii, path_anchors, walk_anchor
+from coronarybench.sim.neighbours import anchor_walk, distinct_radii
 from coronarybench.sim.scene import Case, Scene
 from coronarybench.sim.walls import (
     Catheter,
@@ -205,7 +205,7 @@ class CpuSim:
                     mid, case.centers_at(t), case.radii, self._n_candidates
                 )
             else:  # walk each piece's anchor along the tree; its neighbourhood are candidates
-                walk = path_anchors if self.config.geodesic_walk == "path" else walk_anchor
+                walk = anchor_walk(self.config.geodesic_walk)
                 self._anchor = walk(mid, case.centers_at(t), case.radii, case.neighbours)
                 self._cand = case.neighbours[self._anchor]
             self._since_refresh = 0

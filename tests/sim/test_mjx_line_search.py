@@ -46,8 +46,6 @@ def test_while_loop_matches_the_scan_under_vmap():
         return (c[0] + 1, c[1], c[2] * 1.5 + c[0])
 
     init = (jnp.array([0, 0, 0, 0]), jnp.array([0, 3, 7, 99]), jnp.array([1.0, 2.0, 3.0, 4.0]))
-    for fn in (while_loop_scan, _scan_loop()):
-        assert callable(fn)
     ref = jax.jit(jax.vmap(lambda *c: _scan_loop()(cond, body, c, 10)))(*init)
     out = jax.jit(jax.vmap(lambda *c: while_loop_scan(cond, body, c, 10)))(*init)
     for r, o in zip(ref, out, strict=True):
