@@ -87,7 +87,7 @@ class TrainConfig:
     replay_capacity: int = 1_000_000
     log_every: int = 10_000
     eval_every: int = 50_000  # 0: only at the end
-    eval_episodes: int = 64
+    eval_episodes: int = 64  # 0: no evaluation in the loop (e.g. the protocol's follows)
     eval_max_steps: int | None = None  # None: the env's config.max_steps
     checkpoint_every: int = 0  # 0: only at the end (when log_dir is given)
     # Stop early (final log, eval and checkpoint as at the end) once this call has run this
@@ -252,7 +252,10 @@ def _compiled(env, learner: Learner, cfg: TrainConfig):
         traces = [0]
         iteration = _make_iteration(wenv, learner, cfg, traces)
         det = lambda p, o, k: learner.act(p, o, k, deterministic=True)  # noqa: E731
-        evaluate = make_evaluator(env, det, cfg.eval_episodes, max_steps)
+        # An evaluator is one more compiled MJX program (minutes on a GPU): none without use.
+        evaluate = None
+        if cfg.eval_episodes:
+            evaluate = make_evaluator(env, det, cfg.eval_episodes, max_steps)
         init_loop = env_jit(env, lambda k: _init_loop(wenv, learner, cfg.replay_capacity, k))
         # The env and learner stay referenced here, so their ids are not reused.
         _COMPILED[key] = (env, learner, (wenv, iteration, evaluate, init_loop, traces))
@@ -292,6 +295,8 @@ def train(
     per_it = cfg.num_envs * cfg.chunk_steps
     if per_it > cfg.replay_capacity:
         raise InputError("TrainConfig", "replay_capacity must hold num_envs * chunk_steps")
+    if cfg.eval_episodes < 0:
+        raise InputError("TrainConfig.eval_episodes", "must be >= 0 (0: no evaluation)")
     if log_dir is None and cfg.checkpoint_every > 0:
         raise InputError("TrainConfig.checkpoint_every", "checkpoints need a log_dir")
     t_start = time.perf_counter()
@@ -353,7 +358,7 @@ def train(
             row |= _summarise(jax.device_get(pending))
             pending = []
             row["eval_return"] = row["eval_success"] = math.nan
-            if do_eval:
+            if do_eval and evaluate is not None:
                 key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed + 1), it)
                 out = jax.device_get(evaluate(learner.policy_params(loop.learner), key))
                 last_eval = {k: float(v) for k, v in out.items()}

@@ -13,6 +13,7 @@
 #                                           # MJX_LS=while|scan: SimConfig.mjx_line_search)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
+#                                                     # (WALL, NUM_ENVS, EVAL_L, ...: below)
 #
 # EXPERT=N also runs the scripted expert on the issue-6 evaluation episodes on N of the host's
 # CPU cores (JAX off the GPU) beside the GPU work, into $OUT/res; EXPERT_ARGS adds run options
@@ -39,6 +40,19 @@ if [ -n "${EXPERT:-}" ]; then
   (JAX_PLATFORMS=cpu timeout ${EXPERT_S:-560} $PY -m coronarybench.cli run --agent expert $EVAL \
      --workers "$EXPERT" --out "$OUT/res" --quiet ${EXPERT_ARGS:-} > "$OUT/expert.log" 2>&1;
    echo "expert rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/expert.log") &
+fi
+# EVAL_CKPT=AGENT:FILE[,AGENT:FILE] evaluates trained policies (an earlier call's
+# policy.msgpack, carried in) on EVAL_WORKERS of the host's CPU cores each (CPU MuJoCo, JAX
+# off the GPU) on the EVAL_L episodes, beside the GPU work, into $OUT/res (EVAL_ARGS: e.g.
+# --resume with a carried journal).
+EVAL_L=${EVAL_L:---dataset synthetic --split test --targets 1 --trials 1}
+if [ -n "${EVAL_CKPT:-}" ]; then
+  for pair in ${EVAL_CKPT//,/ }; do
+    (JAX_PLATFORMS=cpu timeout ${EVAL_S:-560} $PY -m coronarybench.cli run --agent "${pair%%:*}" \
+       --checkpoint "${pair#*:}" $EVAL_L --workers "${EVAL_WORKERS:-8}" --out "$OUT/res" --quiet \
+       ${EVAL_ARGS:-} > "$OUT/eval_${pair%%:*}.log" 2>&1;
+     echo "eval ${pair%%:*} rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/eval_${pair%%:*}.log") &
+  done
 fi
 case "${1:-}" in
 sim)
@@ -67,23 +81,29 @@ sim)
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;
 agents)
-  # One process at a time: sharing the card (session 5) left neither training run a log row
-  # within 545 s. AGENT picks one agent per lent-GPU call (default sac); WALL is the training
-  # budget (compile included); the evaluation follows on the same card.
+  # One process on the card at a time: sharing it (session 5) left neither training run a log
+  # row within 545 s. AGENT picks one agent per lent-GPU call (default sac).
+  # Learned agents train on MJX (--train-only) for WALL s (compile included) with NUM_ENVS
+  # envs, CHUNK steps and UPD updates per iteration, and no evaluation inside the loop (it
+  # would compile one more MJX program, minutes on the card): the policy comes back as
+  # $OUT/AGENT_train/policy.msgpack, for EVAL_CKPT in a later call. CEM-MPC plans on the MJX
+  # state: CEM_ARGS episodes in one MJX batch.
   a=${AGENT:-sac}
   if [ "$a" = cem-mpc ]; then
-    step ${TIMEOUT:-540} $PY -m coronarybench.cli run --agent cem-mpc $EVAL --backend mjx --cases 2 \
-      --batch 12 --agent-set horizon=3 --agent-set samples=16 --agent-set elites=4 \
-      --agent-set iterations=1 --out "$OUT/res"
+    step ${TIMEOUT:-540} $PY -m coronarybench.cli run --agent cem-mpc $EVAL --backend mjx \
+      ${CEM_ARGS:---cases 2 --batch 12} --agent-set horizon=3 --agent-set samples=16 \
+      --agent-set elites=4 --agent-set iterations=1 --out "$OUT/res"
   else
-    step ${TIMEOUT:-540} $PY -m coronarybench.cli run --agent "$a" $EVAL --backend mjx --batch 120 \
-      --train-steps 100000000 --num-envs 1024 --train-set max_wall_s=${WALL:-240} \
-      --train-set updates_per_chunk=128 --train-set eval_every=0 --train-set log_every=50000 \
-      --train-set eval_episodes=32 --train-set eval_max_steps=100 \
-      --log-dir "$OUT/${a}_train" --out "$OUT/res"
+    step ${TIMEOUT:-560} $PY -m coronarybench.cli run --agent "$a" --train-only \
+      --train-steps 100000000 --num-envs ${NUM_ENVS:-256} \
+      --train-set max_wall_s=${WALL:-300} --train-set chunk_steps=${CHUNK:-2} \
+      --train-set updates_per_chunk=${UPD:-256} --train-set warmup_steps=${WARMUP:-2048} \
+      --train-set replay_capacity=${REPLAY:-200000} --train-set eval_episodes=0 \
+      --train-set log_every=${LOG_EVERY:-2048} --log-dir "$OUT/${a}_train" --out "$OUT/res"
   fi
   ;;
-*) echo "usage: $0 sim|agents" >&2; exit 2 ;;
+eval) ;;  # only the EVAL_CKPT / EXPERT jobs beside (their own timeouts)
+*) echo "usage: $0 sim|agents|eval" >&2; exit 2 ;;
 esac
 wait
 echo "=== done [$(( $(date +%s) - T0 ))s]" | tee -a "$L"

@@ -7,6 +7,8 @@ GPU when JAX has one). Learned agents (sac, td3) need ``--checkpoint FILE`` or
 default the synthetic train split) into ``--log-dir`` (checkpoint.msgpack, log.csv, and the
 evaluated policy.msgpack with its training record policy.json). ``--resume`` continues an
 interrupted run: the training from its checkpoint and the evaluation from its journal.
+``--train-only`` stops after the training (the policy is evaluated later with --checkpoint,
+e.g. on CPU cores while the GPU trains the next agent).
 """
 
 from __future__ import annotations
@@ -147,6 +149,12 @@ def _slug(text: str) -> str:
     help="Continue an interrupted run: training from LOG_DIR/checkpoint.msgpack, evaluation "
     "from its journal (OUT/NAME.partial.jsonl).",
 )
+@click.option(
+    "--train-only",
+    is_flag=True,
+    help="sac/td3 with --train-steps: train and write the policy, no evaluation (evaluate it "
+    "later with --checkpoint LOG_DIR/policy.msgpack, e.g. on CPU cores).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def run(
     agent_name: str,
@@ -176,6 +184,7 @@ def run(
     train_settings: tuple[str, ...],
     agent_settings: tuple[str, ...],
     resume: bool,
+    train_only: bool,
     quiet: bool,
 ) -> None:
     """Run the evaluation protocol for AGENT and write one results JSON to --out.
@@ -205,6 +214,8 @@ def run(
     if backend == "mjx" and video:
         raise InputError("--video", "records CPU MuJoCo episodes; use --backend cpu")
     check_learned(agent_name, checkpoint, train_steps)
+    if train_only and train_steps is None:
+        raise InputError("--train-only", "needs --train-steps (a learned agent to train)")
     workers = workers or os.cpu_count() or 1
     out = _check_out(out_dir)
     agent_kwargs = _agent_overrides(agent_name, agent_settings)
@@ -224,6 +235,17 @@ def run(
     if motion is not None:
         overrides["motion"] = motion
     env_args = dict(dataset=dataset, split=split, n_cases=n_cases, data_dir=data_dir, **overrides)
+    console = Console(stderr=True)
+    train_env = dict(env_args, dataset=train_dataset, split=train_split, n_cases=train_cases)
+    train_dir = Path(log_dir) if log_dir else out / f"{_slug(agent_name)}_train"
+    if train_only:
+        _, policy_file, block, _ = train_policy(
+            agent_name, train_steps, train_env, num_envs, train_dir, resume,
+            _overrides(train_settings), seed, None if quiet else console,
+        )  # fmt: skip
+        console.print(f"{block['env_steps']} env steps, {block['updates']} updates")
+        console.print(f"policy: {policy_file}")
+        return
     if backend == "mjx":
         from coronarybench.tasks.coronary_nav_mjx import CoronaryNavMjx
 
@@ -248,17 +270,13 @@ def run(
     }
     if backend != "cpu":
         config["protocol"]["backend"] = backend
-    console = Console(stderr=True)
     training = None
     if agent_kwargs:
         config["agent"] = dict(agent_kwargs)
     if agent_name in LEARNED:
         if train_steps is not None:
-            train_env = dict(env_args, dataset=train_dataset, split=train_split)
-            train_env["n_cases"] = train_cases
-            folder = Path(log_dir) if log_dir else out / f"{_slug(agent_name)}_train"
             agent, policy_file, training, config["agent"] = train_policy(
-                agent_name, train_steps, train_env, num_envs, folder, resume,
+                agent_name, train_steps, train_env, num_envs, train_dir, resume,
                 _overrides(train_settings), seed, None if quiet else console,
             )  # fmt: skip
         else:

@@ -7,9 +7,11 @@ The env and the agent come in as arguments (duck-typed: a gymnasium CoronaryNav 
 
 from __future__ import annotations
 
+import os
 import time
 import zlib
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -117,6 +119,26 @@ def _worker_run(job: tuple) -> list[tuple[Episode, dict[str, Any]]]:
     return [_episode(env, agent, protocol, names, c, k, t) for t in trials]
 
 
+@contextmanager
+def _children_environ(**values: str) -> Iterator[None]:
+    """Set environment variables for processes started inside the block, then restore them.
+
+    CPU-protocol workers run their policy on JAX's CPU backend: one observation per step gains
+    nothing from a GPU, and every worker opening its own GPU client (each preallocating most
+    of the card) fails from the second one on.
+    """
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def evaluate_parallel(
     make_env: Callable[[], Any],
     make_agent: Callable[[], Any],
@@ -145,9 +167,12 @@ def evaluate_parallel(
     results: dict[tuple[int, int, int], Episode] = {}
     # spawn: the parent may hold JAX / GL threads that a fork would copy in a broken state.
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_worker_init, initargs=(make_env, make_agent)
-    ) as pool:
+    with (
+        _children_environ(JAX_PLATFORMS="cpu"),
+        ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_worker_init, initargs=(make_env, make_agent)
+        ) as pool,
+    ):
         futures = {pool.submit(_worker_run, job): job[2] for job in jobs}
         for fut in as_completed(futures):
             for ep, m in fut.result():

@@ -92,6 +92,17 @@ def test_wall_budget_stops_early_and_resumes(tmp_path):
     _assert_same_tree(resumed.learner_state, full.learner_state)
 
 
+def test_no_eval_episodes_skips_the_evaluation(tmp_path):
+    """eval_episodes=0: no evaluator is built (one MJX program fewer), rows carry NaN evals."""
+    cfg = dataclasses.replace(CFG, total_env_steps=32, eval_episodes=0)
+    result = train(ENV, TD3_TINY, cfg, log_dir=tmp_path)
+    assert result.env_steps == 32 and result.eval == {}
+    rows = _rows(tmp_path / "log.csv")
+    assert rows and all(r["eval_success"] == "nan" for r in rows)
+    with pytest.raises(InputError, match="eval_episodes"):
+        train(ENV, TD3_TINY, dataclasses.replace(cfg, eval_episodes=-1))
+
+
 def test_resume_rejects_other_config(tmp_path):
     cfg = dataclasses.replace(CFG, total_env_steps=16)
     train(ENV, TD3_TINY, cfg, log_dir=tmp_path)

@@ -224,15 +224,9 @@ def test_train_configs_from_options():
         _train_configs("td3", 10, 2, 0, {"init_alpha": 0.1})  # a SAC field
 
 
-def test_train_policy_writes_policy_and_its_record(tmp_path, monkeypatch):
-    """Training (PointReach standing in for CoronaryNavMjx) saves policy.msgpack and its
-    training block in policy.json; --checkpoint reads that block back (or a training
-    checkpoint's counters, or nothing for a bare file); a resume of a finished run keeps it."""
-    import shutil
-
+def _fake_nav(monkeypatch) -> list[dict]:
+    """CoronaryNavMjx replaced by the easy PointReach (two named cases); its kwargs, per env."""
     import coronarybench.tasks.coronary_nav_mjx as nav_mjx
-    from coronarybench.cli.training import checkpoint_training as _checkpoint_training
-    from coronarybench.cli.training import train_policy as _train_policy
     from coronarybench.tasks.cases import CaseSet
     from coronarybench.tasks.point_reach import PointReach
 
@@ -245,6 +239,39 @@ def test_train_policy_writes_policy_and_its_record(tmp_path, monkeypatch):
             made.append(kwargs)
 
     monkeypatch.setattr(nav_mjx, "CoronaryNavMjx", FakeNav)
+    return made
+
+
+def test_train_only_writes_the_policy_and_no_results(tmp_path, cli, monkeypatch):
+    """--train-only trains (on the fake env) into --log-dir and stops: no results file."""
+    import coronarybench.sim.mjx_xla as mjx_xla
+
+    monkeypatch.setattr(mjx_xla, "cpu_backend_env", lambda: {})  # in-process: leave JAX be
+    monkeypatch.setattr(mjx_xla, "enable_compilation_cache", lambda: None)
+    made = _fake_nav(monkeypatch)
+    argv = ["run", "--agent", "td3", "--dataset", "synthetic", "--train-steps", "16"]
+    argv += ["--num-envs", "2", "--log-dir", str(tmp_path / "log"), "--out", str(tmp_path / "res")]
+    for kv in ("chunk_steps=2", "warmup_steps=4", "batch_size=4", "hidden=8,8", "eval_episodes=0"):
+        argv += ["--train-set", kv]
+    code, _, err = cli([*argv, "--train-only", "--quiet"])
+    assert code == 0, err
+    assert "policy:" in err and (tmp_path / "log/policy.msgpack").is_file()
+    assert json.loads((tmp_path / "log/policy.json").read_text())["env_steps"] == 16
+    assert made[0]["split"] == "train" and not list((tmp_path / "res").glob("*.json"))
+    code, _, err = cli(["run", "--agent", "expert", "--train-only", "--out", str(tmp_path)])
+    assert code == 2 and "--train-only" in err
+
+
+def test_train_policy_writes_policy_and_its_record(tmp_path, monkeypatch):
+    """Training (PointReach standing in for CoronaryNavMjx) saves policy.msgpack and its
+    training block in policy.json; --checkpoint reads that block back (or a training
+    checkpoint's counters, or nothing for a bare file); a resume of a finished run keeps it."""
+    import shutil
+
+    from coronarybench.cli.training import checkpoint_training as _checkpoint_training
+    from coronarybench.cli.training import train_policy as _train_policy
+
+    made = _fake_nav(monkeypatch)
     settings = {"chunk_steps": 2, "updates_per_chunk": 1, "warmup_steps": 4, "batch_size": 4}
     settings |= {"hidden": "8,8", "eval_episodes": 2, "log_every": 8}
     env_args = {"dataset": "synthetic", "split": "train", "n_cases": None, "max_steps": 5}
