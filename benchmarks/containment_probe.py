@@ -8,6 +8,8 @@ piece's plane, and the piece's contacts with their forces.
         # and every substep of control step 39: how the worst point got out
     .venv/bin/python benchmarks/containment_probe.py synthetic:test/6 --set geodesic_reach_mm=0
         # with a SimConfig override (and --wire NAME for another guidewire)
+    .venv/bin/python benchmarks/containment_probe.py synthetic:test/7 --steps 1000 --episode 500
+        # sim_cpu.py --steps 1000 --episode 500 --workers 1: a reset every 500 steps
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import mujoco
 import numpy as np
 from sim_cpu import parse_settings
 
+from coronarybench.cli.bench import random_actions
 from coronarybench.datasets import load_tree
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire, make_case
 from coronarybench.sim.walls import lumen_wall
@@ -144,6 +147,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--over", type=float, default=0.3, help="dump steps beyond this (mm)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episode", type=int, default=0, help="reset every N control steps")
     ap.add_argument("--substeps-at", type=int, default=-1, help="trace this control step")
     ap.add_argument("--wire", default="workhorse")
     ap.add_argument("--set", action="append", default=[], help="SimConfig field=value (repeatable)")
@@ -152,12 +156,11 @@ def main() -> None:
     free = build_scene(None, load_guidewire(args.wire), motion, config)
     tree = shapes.SHAPES[args.case]() if args.case in shapes.SHAPES else load_tree(args.case)
     sim = CpuSim(free, case=make_case(tree, motion, config))
-    rng = np.random.default_rng(args.seed)  # the same draws as sim_cpu.run
-    a, worst = np.zeros(2), -np.inf
-    for k in range(args.steps):
-        if k % 4 == 0:
-            a = rng.uniform(-1.0, 1.0, 2)
-            a[0] = 0.3 + 0.7 * abs(a[0]) if rng.uniform() < 0.75 else -abs(a[0])
+    actions = random_actions(np.random.default_rng(args.seed), args.steps)  # sim_cpu.run's
+    worst = -np.inf
+    for k, a in enumerate(actions):
+        if args.episode > 0 and k > 0 and k % args.episode == 0:
+            sim.reset()  # as sim_cpu.run --episode
         if k == args.substeps_at:
             print(f"step {k}, action {np.round(a, 2)}:")
             sim.step(a, functools.partial(_substep_line, sim, itertools.count()))

@@ -94,7 +94,10 @@ agents)
       ${CEM_ARGS:---cases 2 --batch 12} --agent-set horizon=3 --agent-set samples=16 \
       --agent-set elites=4 --agent-set iterations=1 --out "$OUT/res"
   else
-    step ${TIMEOUT:-560} $PY -m coronarybench.cli run --agent "$a" --train-only \
+    # EVAL_AFTER=1: the same run then evaluates the policy on EVAL_WORKERS CPU cores
+    THEN=(--train-only)
+    [ -n "${EVAL_AFTER:-}" ] && THEN=($EVAL_L --workers "${EVAL_WORKERS:-16}")
+    step ${TIMEOUT:-560} $PY -m coronarybench.cli run --agent "$a" "${THEN[@]}" \
       --train-steps 100000000 --num-envs ${NUM_ENVS:-256} \
       --train-set max_wall_s=${WALL:-300} --train-set chunk_steps=${CHUNK:-2} \
       --train-set updates_per_chunk=${UPD:-256} --train-set warmup_steps=${WARMUP:-2048} \

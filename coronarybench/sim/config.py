@@ -144,12 +144,13 @@ class SimConfig:
     # bifurcation met one plane from each; the pinch guard parked one and the wire went
     # through (synthetic test/6: 0.59 mm out, 0.41 mm with the walk).
     geodesic_reach_mm: float = 8.0
-    # How the anchors are found: "greedy" piece by piece from the ostium (walk_anchor), or
-    # "path", all pieces together (path_anchors). Past a side branch's take-off the greedy
+    # How the anchors are found: "path", all pieces together (path_anchors), or "greedy",
+    # piece by piece from the ostium (walk_anchor). Past a side branch's take-off the greedy
     # walk can follow the branch while the wire runs on: over 10,000 random steps one step of
-    # synthetic test/3 went 4.2 mm out so (benchmarks.md session 16). Opt-in until the
-    # containment table and the expert episodes are rerun with it.
-    geodesic_walk: str = "greedy"
+    # synthetic test/3 went 4.2 mm out so; with "path" the worst of 10,000 was 0.22 mm, and
+    # the expert's 120 issue-6 episodes kept their SR (69.2 %) with 0 sim errors; a refresh
+    # costs 15 ms against 3 ms on CPU (benchmarks.md, sessions 16-17).
+    geodesic_walk: str = "path"
     # Local pool: wall normals blended over the balls within about this much signed distance
     # of the nearest (walls.lumen_wall_source); 0 = the nearest ball's normal. With 0 the
     # nearest ball flipped between the two sides of a crease (a side branch's lip) from one

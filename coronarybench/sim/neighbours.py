@@ -145,7 +145,7 @@ def distinct_radii(cand, radii, xp=np):
 
 
 def piece_candidates(
-    mid, centers, radii, valid, neighbours, k: int, geodesic: bool, walk: str = "greedy"
+    mid, centers, radii, valid, neighbours, k: int, geodesic: bool, walk: str = "path"
 ):
     """(P, K) int32 candidate balls of each piece in JAX (MjxSim): its anchor's neighbours
     (walk_anchor, or path_anchors for walk "path") or, without the walk, the k balls nearest

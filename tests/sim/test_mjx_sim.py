@@ -82,7 +82,7 @@ def test_case_bank_matches_case_arrays():
 @pytest.mark.parametrize("geodesic", ["greedy", "path", ""])
 def test_place_walls_matches_cpu_sim(geodesic):
     """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's,
-    with the geodesic candidates (the default greedy walk, and the walk chosen over all
+    with the geodesic candidates (the greedy walk, and the default walk chosen over all
     pieces) and with the nearest balls in space."""
     import jax.numpy as jnp
 
