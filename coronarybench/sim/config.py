@@ -147,7 +147,7 @@ class SimConfig:
     # How the anchors are found: "path", all pieces together (path_anchors), or "greedy",
     # piece by piece from the ostium (walk_anchor). Past a side branch's take-off the greedy
     # walk can follow the branch while the wire runs on: over 10,000 random steps one step of
-    # synthetic test/3 went 4.2 mm out so; with "path" the worst of 10,000 was 0.22 mm, and
+    # synthetic test/3 went 4.2 mm out so; with "path" the worst of 10,000 was 0.22-0.23 mm, and
     # the expert's 120 issue-6 episodes kept their SR (69.2 %) with 0 sim errors; a refresh
     # costs 15 ms against 3 ms on CPU (benchmarks.md, sessions 16-17).
     geodesic_walk: str = "path"

@@ -144,12 +144,10 @@ def distinct_radii(cand, radii, xp=np):
     return xp.where(copy, -1.0e6, radii[cand])
 
 
-def piece_candidates(
-    mid, centers, radii, valid, neighbours, k: int, geodesic: bool, walk: str = "path"
-):
+def piece_candidates(mid, centers, radii, valid, neighbours, k: int, geodesic: bool, walk: str):
     """(P, K) int32 candidate balls of each piece in JAX (MjxSim): its anchor's neighbours
-    (walk_anchor, or path_anchors for walk "path") or, without the walk, the k balls nearest
-    its middle sample in space."""
+    (`anchor_walk(walk)`, walk = SimConfig.geodesic_walk) or, without the walk, the k balls
+    nearest its middle sample in space."""
     import jax
     import jax.numpy as jnp
 
