@@ -10,7 +10,10 @@
 #                                           # MJX_SOLVER=Newton: MJX's solver, see
 #                                           # benchmarks/solver_iterations.py,
 #                                           # STAB_SEED: the random policy's seed,
-#                                           # MJX_LS=while|scan: SimConfig.mjx_line_search)
+#                                           # MJX_LS=while|scan: SimConfig.mjx_line_search,
+#                                           # STAB_LOAD / STAB_SAVE: go on from / save the
+#                                           # batch's state and totals, mjx_stability.py's
+#                                           # --load-state / --save-state)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #                                                     # (WALL, NUM_ENVS, EVAL_L, ...: below)
@@ -84,7 +87,8 @@ sim)
   # ran); STAB_B envs, STAB_C control steps per chunk
   step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch ${STAB_B:-4096} \
     --chunk ${STAB_C:-10} --schedule control --total 1e6 --max-wall ${STAB_S:-240} --seed ${STAB_SEED:-0} \
-    "${SETS[@]}" --json "$OUT/stability.json"
+    "${SETS[@]}" ${STAB_LOAD:+--load-state "$STAB_LOAD"} ${STAB_SAVE:+--save-state "$STAB_SAVE"} \
+    --json "$OUT/stability.json"
   [ -z "${NO16K:-}" ] && step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;

@@ -1,0 +1,79 @@
+"""benchmarks/mjx_stability.py's --save-state / --load-state: what is kept, exactly, and errors."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from coronarybench.errors import InputError
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "mjx_stability.py"
+spec = importlib.util.spec_from_file_location("mjx_stability", SCRIPT)
+stability = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(stability)
+
+
+@struct.dataclass
+class _Data:  # stands in for mjx.Data: one state field, one derived one
+    qpos: jnp.ndarray
+    efc_J: jnp.ndarray  # noqa: N815 (MJX's name)
+
+
+@struct.dataclass
+class _Sim:
+    data: _Data
+    cand: jnp.ndarray
+
+
+@struct.dataclass
+class _Nav:
+    sim: _Sim
+
+
+@struct.dataclass
+class _State:
+    data: _Nav
+    obs: jnp.ndarray
+
+
+def _carry(seed: int, n: int = 3):
+    r = np.random.default_rng(seed)
+    data = _Data(jnp.asarray(r.normal(size=(n, 5)), jnp.float32), jnp.full((n, 4, 5), seed, float))
+    sim = _Sim(data, jnp.asarray(r.integers(0, 900, (n, 8)), jnp.int32))
+    state = _State(_Nav(sim), jnp.asarray(r.normal(size=(n, 2)), jnp.float32))
+    return state, jnp.int32(seed)
+
+
+def test_state_round_trip_keeps_state_fields_and_drops_derived_ones(tmp_path):
+    path = str(tmp_path / "s.npz")
+    saved = _carry(1)
+    stability.save_state(path, saved, {"steps": 12, "calls": [{"steps": 12}]})
+    assert [p.name for p in tmp_path.iterdir()] == ["s.npz"]  # written atomically
+    with np.load(path) as f:
+        assert f["[0].data.sim.cand"].dtype == np.int16  # narrowed on disk
+        assert "[0].data.sim.data.efc_J" not in f.files  # an output of the next step
+    fresh = _carry(2)
+    (state, k), record = stability.load_state(path, fresh)
+    assert record["steps"] == 12 and int(k) == 1
+    np.testing.assert_array_equal(state.data.sim.data.qpos, saved[0].data.sim.data.qpos)
+    np.testing.assert_array_equal(state.obs, saved[0].obs)
+    assert state.data.sim.cand.dtype == jnp.int32
+    np.testing.assert_array_equal(state.data.sim.cand, saved[0].data.sim.cand)
+    # not saved: the template's value stays
+    np.testing.assert_array_equal(state.data.sim.data.efc_J, fresh[0].data.sim.data.efc_J)
+
+
+def test_load_state_rejects_another_batch_and_a_bad_file(tmp_path):
+    path = str(tmp_path / "s.npz")
+    stability.save_state(path, _carry(1, n=3), {"steps": 0, "calls": []})
+    with pytest.raises(InputError, match=r"s\.npz.*another --batch"):
+        stability.load_state(path, _carry(2, n=4))
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a zip")
+    with pytest.raises(InputError, match="bad.npz"):
+        stability.load_state(str(bad), _carry(2))
