@@ -1,0 +1,126 @@
+"""CPU MuJoCo stability of the task: mjx_stability.py's random policy on the CPU env.
+
+    python benchmarks/cpu_stability.py --workers 2 --max-wall 600        # the training cases
+    python benchmarks/cpu_stability.py --workers 14 --max-wall 480 --json cpu_stability.json
+
+The gymnasium CoronaryNav (CPU MuJoCo, float64, Newton) over the synthetic training cases:
+episode i resets with seed `--seed + i` (a random case, target and J-tip roll) and runs the
+benchmarks' random policy (`cli.bench.random_actions`, seeded the same) until success, a
+simulation error or 400 steps. The same policy and error checks as `mjx_stability.py`, so its
+error rates per step are comparable with MJX's; they are also given by how deep into the
+episode the error came (the first steps, with the wire still in the catheter, rarely fail).
+Stops starting episodes after `--max-wall` s; an episode cut off by it counts its steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+DEPTHS = (0, 40, 100, 200, 400)  # episode-step bins for the error table
+
+
+def _episodes(worker: int, workers: int, args: argparse.Namespace) -> list[dict]:
+    """Episodes worker, worker + workers, ... until the wall budget is spent."""
+    import gymnasium
+    import numpy as np
+
+    import coronarybench  # noqa: F401 (registers the env)
+    from coronarybench.cli.bench import random_actions
+
+    env = gymnasium.make("coronarybench/CoronaryNav-v0", dataset="synthetic", split=args.split)
+    base = env.unwrapped
+    end = time.monotonic() + args.max_wall
+    out = []
+    for i in range(worker, args.episodes, workers):
+        if time.monotonic() > end:
+            break
+        env.reset(seed=args.seed + i)
+        actions = random_actions(np.random.default_rng(args.seed + i), base.config.max_steps)
+        rec = {"episode": i, "case": base.cases.names[base._case], "steps": 0, "why": ""}
+        rec.update(success=False, cut=False)
+        for a in actions:
+            _, _, terminated, truncated, info = env.step(a)
+            rec["steps"] += 1
+            if terminated or truncated:
+                rec["why"] = info.get("sim_error_reason", "")
+                rec["success"] = bool(info["metrics"]["success"])
+                break
+            if time.monotonic() > end + 60.0:  # the last episode: at most a minute over
+                rec["cut"] = True
+                break
+        out.append(rec)
+    return out
+
+
+def _cause(why: str) -> str:
+    if not why:
+        return ""
+    return "nonfinite" if "non-finite" in why else "outside" if "outside" in why else "force"
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2) - 1))
+    p.add_argument("--episodes", type=int, default=100_000, help="at most this many")
+    p.add_argument("--max-wall", type=float, default=600.0, help="seconds of episodes")
+    p.add_argument("--split", default="train")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", metavar="FILE")
+    args = p.parse_args(argv)
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        parts = [pool.submit(_episodes, w, args.workers, args) for w in range(args.workers)]
+        eps = sorted((e for f in parts for e in f.result()), key=lambda e: e["episode"])
+    wall = time.perf_counter() - t0
+    steps = sum(e["steps"] for e in eps)
+    causes = {c: sum(_cause(e["why"]) == c for e in eps) for c in ("nonfinite", "outside", "force")}
+    errors = sum(causes.values())
+    from coronarybench.cli.bench import versions
+
+    v = versions()
+    print(
+        f"mujoco {v.get('mujoco')}, commit {v.get('commit')}, {args.workers} workers, {wall:.0f} s"
+    )
+    print(f"Command: python benchmarks/cpu_stability.py {' '.join(argv or sys.argv[1:])}\n")
+    print(
+        "| control steps | episodes (cut off) | successes | sim errors | NaN / huge | outside | "
+        "force | errors per step |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print(
+        f"| {steps:,} | {len(eps)} ({sum(e['cut'] for e in eps)}) | "
+        f"{sum(e['success'] for e in eps)} | {errors} | {causes['nonfinite']} | "
+        f"{causes['outside']} | {causes['force']} | "
+        f"{100.0 * errors / max(steps, 1):.4f} % |\n"
+    )
+    print("| episode steps | control steps there | sim errors there | errors per step |")
+    print("|---|---:|---:|---:|")
+    bins = []
+    for lo, hi in zip(DEPTHS[:-1], DEPTHS[1:], strict=True):
+        n = sum(max(0, min(e["steps"], hi) - lo) for e in eps)
+        k = sum(bool(e["why"]) and lo < e["steps"] <= hi for e in eps)
+        bins.append({"from": lo, "to": hi, "steps": n, "errors": k})
+        rate = f"{100.0 * k / n:.4f} %" if n else "-"
+        print(f"| {lo + 1}-{hi} | {n:,} | {k} | {rate} |")
+    for e in eps:
+        if e["why"]:
+            print(f"  episode {e['episode']} {e['case']} step {e['steps']}: {e['why']}")
+    if args.json:
+        record = {"steps": steps, "errors": errors, "causes": causes, "bins": bins}
+        record.update(episodes=eps, wall_s=wall, versions=v, workers=args.workers)
+        tmp = args.json + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(record, f, indent=1, default=lambda x: None if math.isnan(x) else x)
+        os.replace(tmp, args.json)
+
+
+if __name__ == "__main__":
+    main()
