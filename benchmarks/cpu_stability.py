@@ -2,6 +2,7 @@
 
     python benchmarks/cpu_stability.py --workers 2 --max-wall 600        # the training cases
     python benchmarks/cpu_stability.py --workers 14 --max-wall 480 --json cpu_stability.json
+    python benchmarks/cpu_stability.py --workers 14 --set sim_segment_fine_mm=3   # a variant
 
 The gymnasium CoronaryNav (CPU MuJoCo, float64, Newton) over the synthetic training cases:
 episode i resets with seed `--seed + i` (a random case, target and J-tip roll) and runs the
@@ -32,8 +33,12 @@ def _episodes(worker: int, workers: int, args: argparse.Namespace) -> list[dict]
 
     import coronarybench  # noqa: F401 (registers the env)
     from coronarybench.cli.bench import random_actions
+    from coronarybench.cli.options import parse_overrides
 
-    env = gymnasium.make("coronarybench/CoronaryNav-v0", dataset="synthetic", split=args.split)
+    overrides = parse_overrides(tuple(args.settings))
+    env = gymnasium.make(
+        "coronarybench/CoronaryNav-v0", dataset="synthetic", split=args.split, **overrides
+    )
     base = env.unwrapped
     end = time.monotonic() + args.max_wall
     out = []
@@ -71,6 +76,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--max-wall", type=float, default=600.0, help="seconds of episodes")
     p.add_argument("--split", default="train")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        help="task config override key=value (sim_<field> for SimConfig), as in `run --set`",
+    )
     p.add_argument("--json", metavar="FILE")
     args = p.parse_args(argv)
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -116,6 +128,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         record = {"steps": steps, "errors": errors, "causes": causes, "bins": bins}
         record.update(episodes=eps, wall_s=wall, versions=v, workers=args.workers)
+        record["settings"] = args.settings
         tmp = args.json + ".tmp"
         with open(tmp, "w") as f:
             json.dump(record, f, indent=1, default=lambda x: None if math.isnan(x) else x)

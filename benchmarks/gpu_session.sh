@@ -31,8 +31,9 @@
 # checkout (whose tasks/ and agents/ are mapped into the package only when installed) off
 # sys.path.
 # XLA_DIR=DIR puts JAX's persistent compilation cache in DIR (XLA_TAR=FILE unpacks a carried
-# tarball into it first: ignored folders do not survive between calls, even on a warm machine,
-# session 19); XLA_BACK=1 packs the cache into $OUT/xla.tar.gz at the end (one file, as $OUT
+# tarball into it first, as ignored folders do not survive between calls, even on a warm
+# machine, session 19; in session 21 the stability chunk then loaded in 18 s instead of
+# compiling in 143 s); XLA_BACK=1 packs the cache into $OUT/xla.tar.gz at the end (one file, as $OUT
 # gives back at most 8). In session 18 the compile was 275 s of a 300 s SAC training budget;
 # a cache hit needs the same card model, versions and programs (session 15: 161 s -> 13 s on
 # one machine).
@@ -51,6 +52,16 @@ if [ -n "${EXPERT:-}" ]; then
   (JAX_PLATFORMS=cpu timeout ${EXPERT_S:-560} $PY -m coronarybench.cli run --agent expert $EVAL \
      --workers "$EXPERT" --out "$OUT/res" --quiet ${EXPERT_ARGS:-} > "$OUT/expert.log" 2>&1;
    echo "expert rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/expert.log") &
+fi
+# CPUSTAB=N runs benchmarks/cpu_stability.py (the random policy's sim errors on CPU MuJoCo, to
+# set beside mjx_stability.py's) on N host cores for CPUSTAB_S s, into $OUT/cpu_stability.*.
+# Start such side jobs here, not with `&` in the device command: `source ... --install && (job)
+# & bash gpu_session.sh` puts the install in the background list, and the GPU part then finds
+# no coronarybench (session 21 lost a call that way).
+if [ -n "${CPUSTAB:-}" ]; then
+  (JAX_PLATFORMS=cpu timeout $(( ${CPUSTAB_S:-420} + 110 )) $PY benchmarks/cpu_stability.py \
+     --workers "$CPUSTAB" --max-wall ${CPUSTAB_S:-420} --json "$OUT/cpu_stability.json" \
+     > "$OUT/cpu_stability.log" 2>&1; echo "cpu_stability rc=$?" >> "$OUT/cpu_stability.log") &
 fi
 # EVAL_CKPT=AGENT:FILE[,AGENT:FILE] evaluates trained policies (an earlier call's
 # policy.msgpack, carried in) on EVAL_WORKERS of the host's CPU cores each (CPU MuJoCo, JAX

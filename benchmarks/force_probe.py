@@ -1,0 +1,149 @@
+"""Where a wall-force error of the random policy comes from: one CPU episode, one control step.
+
+    python benchmarks/force_probe.py --episode 0 --step 183      # cpu_stability.py's episode 0
+
+Replays episode `--episode` of `cpu_stability.py` (reset seed and random actions seeded alike)
+up to the step before `--step`, copies the env, and runs step `--step` from the copy six
+ways: as run, without rotation, without insertion, with no action, and as run with the
+contacts' or the wire joints' damping x 4 (the model changed on the copy only). For each it
+prints the task's wall load (the capped mean over substeps, `contact_load.control_step_load`) of the
+worst segment and how its substep forces are spread; then, for the step as run, every
+substep's contacts of that segment and its neighbours: wall piece, depth (mm, < 0 inside the
+piece), contact normal and force (N). Opposite normals on one segment mean it is pinched
+between walls.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from take_off_probe import snapshot  # benchmarks/ is the script's folder, so on sys.path
+
+
+def _segment_geometry(nav, s: int) -> None:
+    """The rigid segment against its lumen: does its chord fit the bend it lies in?
+
+    A straight segment of length l in a bend of radius R stands off the bend's arc by its
+    sagitta l² / 8R; it fits only where that is below the free width 2r - d (SimConfig's
+    segment-length rule)."""
+    start, direction = nav.sim.segment_frames()
+    length = float(nav.sim._seg_len[s])
+    ends = np.stack(
+        [start[s], start[s] + 0.5 * length * direction[s], start[s] + length * direction[s]]
+    )
+    centers, radii = nav.centers(), nav.tree.radii
+    near = [int(np.argmin(np.linalg.norm(centers - p, axis=1))) for p in ends]
+    c = centers[near]
+    a, b, e = np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[2] - c[1]), np.linalg.norm(c[2] - c[0])
+    area = 0.5 * np.linalg.norm(np.cross(c[1] - c[0], c[2] - c[0]))
+    bend = a * b * e / (4.0 * area) if area > 1e-9 else np.inf  # Menger: circle through three
+    r = float(radii[near].min())
+    free = 2.0 * (r - nav.sim.scene.chain.radius)
+    off = [float(np.linalg.norm(p - q)) for p, q in zip(ends, c, strict=True)]
+    print(
+        f"\nsegment {s}: {length:.1f} mm; lumen radius {r:.2f} mm at its nodes {near}; centerline "
+        f"bend radius there {bend:.1f} mm; sagitta {length**2 / (8 * bend):.2f} mm against a free "
+        f"width of {free:.2f} mm; its ends and middle lie {np.round(off, 2).tolist()} mm off the "
+        "nearest centerline node"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--episode", type=int, default=0, help="cpu_stability.py's episode index")
+    p.add_argument("--step", type=int, required=True, help="the control step to look at (1-based)")
+    p.add_argument("--seed", type=int, default=0, help="cpu_stability.py's --seed")
+    p.add_argument("--split", default="train")
+    p.add_argument("--substeps", type=int, default=30, help="substeps of contacts to print")
+    args = p.parse_args(argv)
+    import gymnasium
+    import mujoco
+
+    import coronarybench  # noqa: F401 (registers the env)
+    from coronarybench.cli.bench import random_actions
+    from coronarybench.sim.contact_load import MODEL_FORCE_PER_N, control_step_load
+
+    UN_TO_N = 1.0 / MODEL_FORCE_PER_N  # noqa: N806
+
+    env = gymnasium.make("coronarybench/CoronaryNav-v0", dataset="synthetic", split=args.split)
+    base = env.unwrapped
+    i = args.seed + args.episode
+    env.reset(seed=i)
+    actions = random_actions(np.random.default_rng(i), base.config.max_steps)
+    for k, a in enumerate(actions[: args.step - 1]):
+        *_, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            raise SystemExit(f"the episode ended at step {k + 1}, before step {args.step}")
+    a = actions[args.step - 1]
+    print(f"{base.cases.names[base._case]}, step {args.step}, action {np.round(a, 2).tolist()}")
+    before = snapshot(base)
+    cap = base.config.sim.force_cap_n
+    worst = None
+
+    def more_contact_damping(model) -> None:  # every contact pair's damping ratio x 4
+        model.pair_solref[:, 1] *= 4.0
+
+    def stiff_more_damping(model) -> None:
+        # MuJoCo's direct solref (-k, -b) gives aref = -b v - k imp x with k = 1/tc^2 and
+        # b = 2/tc for (tc, dampratio 1), the stiffest that (tc, 1) allows: keep k, b x 4.
+        tc = model.pair_solref[:, 0].copy()
+        tc = np.maximum(tc, 2.0 * model.opt.timestep)  # MuJoCo's floor for the (tc, d) form
+        model.pair_solref[:, 0] = -1.0 / tc**2
+        model.pair_solref[:, 1] = -8.0 / tc
+
+    def more_joint_damping(model) -> None:  # the wire's joint damping x 4
+        model.dof_damping[:] *= 4.0
+
+    for label, act, change in (
+        ("as run", a, None),
+        ("no rotation", (a[0], 0.0), None),
+        ("no insertion", (0.0, a[1]), None),
+        ("no action", (0.0, 0.0), None),
+        ("contact damping x4", a, more_contact_damping),
+        ("contact damping x4, same stiffness", a, stiff_more_damping),
+        ("joint damping x4", a, more_joint_damping),
+    ):
+        env_k = snapshot(before)
+        if change is not None:
+            change(env_k._nav.sim.model)
+        ins = env_k._nav.sim.insertion
+        env_k.step(np.asarray(act, dtype=float))
+        f = np.asarray(env_k._nav._substep_forces)  # (substeps, segments) N
+        load = control_step_load(np, f, cap)
+        s = int(load.argmax())
+        worst = s if worst is None else worst
+        col = f[:, s]
+        print(
+            f"  {label:34s} load {load.max():.2f} N on segment {s} of {f.shape[1]}; its substeps: "
+            f"{int((col > 1.0).sum())} over 1 N, {int((col >= cap).sum())} at the {cap:g} N cap, "
+            f"max {col.max():.1f} N; insertion {env_k._nav.sim.insertion - ins:+.2f} mm; "
+            f"{env_k._check_error()[1] or 'no error'}"
+        )
+    env_k = snapshot(before)
+    nav = env_k._nav
+    m, d = nav.sim.model, nav.sim.data
+    seg_of, f6, rows = nav._geom_seg, np.zeros(6), []  # rows: one list per substep
+
+    def forces() -> None:
+        got = []
+        for j in range(d.ncon):
+            c = d.contact[j]
+            seg = max(seg_of[c.geom1], seg_of[c.geom2])
+            if abs(seg - worst) <= 1:
+                mujoco.mj_contactForce(m, d, j, f6)
+                wall = c.geom2 if seg_of[c.geom1] >= 0 else c.geom1
+                n = np.round(c.frame[:3], 2).tolist()
+                fn = np.linalg.norm(f6[:3]) * UN_TO_N
+                got.append(f"seg {seg} piece {wall} depth {c.dist:+.3f} n {n} {fn:.2f} N")
+        rows.append(got)
+
+    nav.sim.step(np.asarray(a, dtype=float), forces)
+    _segment_geometry(nav, worst)
+    print(f"\ncontacts of segments {worst - 1}-{worst + 1}, step as run:")
+    for k, got in enumerate(rows[: args.substeps]):
+        print(f"  substep {k}: " + ("; ".join(got) or "none"))
+
+
+if __name__ == "__main__":
+    main()
