@@ -3,14 +3,16 @@
     python benchmarks/force_probe.py --episode 0 --step 183      # cpu_stability.py's episode 0
 
 Replays episode `--episode` of `cpu_stability.py` (reset seed and random actions seeded alike)
-up to the step before `--step`, copies the env, and runs step `--step` from the copy six
-ways: as run, without rotation, without insertion, with no action, and as run with the
-contacts' or the wire joints' damping x 4 (the model changed on the copy only). For each it
-prints the task's wall load (the capped mean over substeps, `contact_load.control_step_load`) of the
-worst segment and how its substep forces are spread; then, for the step as run, every
-substep's contacts of that segment and its neighbours: wall piece, depth (mm, < 0 inside the
-piece), contact normal and force (N). Opposite normals on one segment mean it is pinched
-between walls.
+up to the step before `--step`, copies the env, and runs step `--step` from the copy: as run,
+without rotation, without insertion, with no action, and as run with the model changed on the
+copy only (the contacts' or the wire joints' damping x 4; the rotation or the insertion drive
+off, that proximal joint free, so a stored twist or push is let go). For each it prints the
+task's wall load (the capped mean over substeps, `contact_load.control_step_load`) of the worst
+segment and how its substep forces are spread. For the step as run it then prints that
+segment's mean wall force as a magnitude and as a vector (a press keeps one direction, a rattle
+between opposite walls cancels), whether the segment's chord fits the lumen's bend, and every
+substep's contacts of the segment and its neighbours: wall piece, depth (mm, < 0 inside the
+piece), contact normal and force (N).
 """
 
 from __future__ import annotations
@@ -92,6 +94,16 @@ def main(argv: list[str] | None = None) -> None:
         model.pair_solref[:, 0] = -1.0 / tc**2
         model.pair_solref[:, 1] = -8.0 / tc
 
+    def drive_off(name: str):
+        def change(model) -> None:  # the proximal joint turns / slides freely
+            import mujoco
+
+            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+            model.actuator_gainprm[i, :] = 0.0
+            model.actuator_biasprm[i, :] = 0.0
+
+        return change
+
     def more_joint_damping(model) -> None:  # the wire's joint damping x 4
         model.dof_damping[:] *= 4.0
 
@@ -103,6 +115,8 @@ def main(argv: list[str] | None = None) -> None:
         ("contact damping x4", a, more_contact_damping),
         ("contact damping x4, same stiffness", a, stiff_more_damping),
         ("joint damping x4", a, more_joint_damping),
+        ("rotation drive off (wire unwinds)", a, drive_off("rotate")),
+        ("insertion drive off", a, drive_off("insert")),
     ):
         env_k = snapshot(before)
         if change is not None:
@@ -124,8 +138,10 @@ def main(argv: list[str] | None = None) -> None:
     nav = env_k._nav
     m, d = nav.sim.model, nav.sim.data
     seg_of, f6, rows = nav._geom_seg, np.zeros(6), []  # rows: one list per substep
+    net, size = np.zeros(3), 0.0  # the worst segment's wall forces: vector sum, magnitudes
 
     def forces() -> None:
+        nonlocal net, size
         got = []
         for j in range(d.ncon):
             c = d.contact[j]
@@ -136,9 +152,18 @@ def main(argv: list[str] | None = None) -> None:
                 n = np.round(c.frame[:3], 2).tolist()
                 fn = np.linalg.norm(f6[:3]) * UN_TO_N
                 got.append(f"seg {seg} piece {wall} depth {c.dist:+.3f} n {n} {fn:.2f} N")
+                if seg == worst:  # contact frame -> world (frame rows are its axes)
+                    net += c.frame.reshape(3, 3).T @ f6[:3] * UN_TO_N
+                    size += fn
         rows.append(got)
 
     nav.sim.step(np.asarray(a, dtype=float), forces)
+    n_sub = len(rows)
+    print(
+        f"\nsegment {worst}'s wall forces over the step as run, uncapped: mean magnitude "
+        f"{size / n_sub:.2f} N, magnitude of the mean vector {np.linalg.norm(net) / n_sub:.2f} N "
+        "(opposite impulses cancel in the second)"
+    )
     _segment_geometry(nav, worst)
     print(f"\ncontacts of segments {worst - 1}-{worst + 1}, step as run:")
     for k, got in enumerate(rows[: args.substeps]):

@@ -95,8 +95,8 @@ def load_state(path: str, template):
             out.append(x)
             continue
         v = saved.pop(name)
-        if v.dtype.kind in "iu" and x.dtype.kind == v.dtype.kind:
-            v = v.astype(x.dtype)  # saved narrowed (_narrow)
+        if v.dtype.kind in "iu" and x.dtype.kind in "iu":
+            v = v.astype(x.dtype)  # saved narrowed (_narrow): the values fit, so exact
         if v.shape != x.shape or v.dtype != x.dtype:
             raise InputError(
                 path,

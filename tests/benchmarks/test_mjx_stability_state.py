@@ -46,7 +46,7 @@ def _carry(seed: int, n: int = 3):
     data = _Data(jnp.asarray(r.normal(size=(n, 5)), jnp.float32), jnp.full((n, 4, 5), seed, float))
     sim = _Sim(data, jnp.asarray(r.integers(0, 900, (n, 8)), jnp.int32))
     state = _State(_Nav(sim), jnp.asarray(r.normal(size=(n, 2)), jnp.float32))
-    return state, jnp.int32(seed)
+    return state, jnp.int32(seed), jnp.asarray(r.integers(0, 100, (n, 2)), jnp.uint32)
 
 
 def test_state_round_trip_keeps_state_fields_and_drops_derived_ones(tmp_path):
@@ -58,8 +58,10 @@ def test_state_round_trip_keeps_state_fields_and_drops_derived_ones(tmp_path):
         assert f["[0].data.sim.cand"].dtype == np.int16  # narrowed on disk
         assert "[0].data.sim.data.efc_J" not in f.files  # an output of the next step
     fresh = _carry(2)
-    (state, k), record = stability.load_state(path, fresh)
+    (state, k, key), record = stability.load_state(path, fresh)
     assert record["steps"] == 12 and int(k) == 1
+    assert key.dtype == jnp.uint32  # stored as int8, cast back exactly
+    np.testing.assert_array_equal(key, saved[2])
     np.testing.assert_array_equal(state.data.sim.data.qpos, saved[0].data.sim.data.qpos)
     np.testing.assert_array_equal(state.obs, saved[0].obs)
     assert state.data.sim.cand.dtype == jnp.int32
