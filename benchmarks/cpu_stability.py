@@ -2,7 +2,8 @@
 
     python benchmarks/cpu_stability.py --workers 2 --max-wall 600        # the training cases
     python benchmarks/cpu_stability.py --workers 14 --max-wall 480 --json cpu_stability.json
-    python benchmarks/cpu_stability.py --workers 14 --set sim_segment_fine_mm=3   # a variant
+    python benchmarks/cpu_stability.py --workers 14 --set motion=static   # a variant
+    python benchmarks/cpu_stability.py --compare default.json static.json   # episode by episode
 
 The gymnasium CoronaryNav (CPU MuJoCo, float64, Newton) over the synthetic training cases:
 episode i resets with seed `--seed + i` (a random case, target and J-tip roll) and runs the
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -76,15 +76,14 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--max-wall", type=float, default=600.0, help="seconds of episodes")
     p.add_argument("--split", default="train")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--set",
-        dest="settings",
-        action="append",
-        default=[],
-        help="task config override key=value (sim_<field> for SimConfig), as in `run --set`",
-    )
+    p.add_argument("--set", dest="settings", action="append", default=[], help="key=value")
     p.add_argument("--json", metavar="FILE")
+    p.add_argument("--compare", nargs="+", metavar="JSON", help="only tabulate these runs")
+    p.add_argument("--first", type=int, default=9, help="--compare: episodes 0..N-1")
     args = p.parse_args(argv)
+    if args.compare:
+        compare(args.compare, args.first)
+        return
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
     t0 = time.perf_counter()
@@ -126,13 +125,40 @@ def main(argv: list[str] | None = None) -> None:
         if e["why"]:
             print(f"  episode {e['episode']} {e['case']} step {e['steps']}: {e['why']}")
     if args.json:
+        from coronarybench.eval.results import write_json_atomic
+
         record = {"steps": steps, "errors": errors, "causes": causes, "bins": bins}
         record.update(episodes=eps, wall_s=wall, versions=v, workers=args.workers)
         record["settings"] = args.settings
-        tmp = args.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(record, f, indent=1, default=lambda x: None if math.isnan(x) else x)
-        os.replace(tmp, args.json)
+        write_json_atomic(args.json, record)
+
+
+def compare(paths: list[str], n: int) -> None:
+    """Per-episode table of cpu_stability JSON files (same --seed: the same reset seeds and
+    actions): the step at which a sim error ended episode i (bold), 400 without one, "(n)"
+    for one the wall budget cut off at step n, "-" where a file has no episode i."""
+    print("| variant | " + " | ".join(f"ep {i}" for i in range(n)) + " | errors / episodes |")
+    print("|---|" + "---:|" * (n + 1))
+    for path in paths:
+        with open(path) as f:
+            doc = json.load(f)
+        eps = {e["episode"]: e for e in doc["episodes"]}
+        cells, errors, seen = [], 0, 0
+        for i in range(n):
+            e = eps.get(i)
+            if e is None:
+                cells.append("-")
+                continue
+            seen += 1
+            errors += bool(e["why"])
+            if e["why"]:
+                cells.append(f"**{e['steps']}**")
+            elif e["cut"]:
+                cells.append(f"({e['steps']})")
+            else:
+                cells.append("success" if e["success"] else str(e["steps"]))
+        label = " ".join(f"`--set {x}`" for x in doc.get("settings") or []) or "default"
+        print(f"| {label} | " + " | ".join(cells) + f" | {errors} / {seen} |")
 
 
 if __name__ == "__main__":

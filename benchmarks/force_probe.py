@@ -96,8 +96,6 @@ def main(argv: list[str] | None = None) -> None:
 
     def drive_off(name: str):
         def change(model) -> None:  # the proximal joint turns / slides freely
-            import mujoco
-
             i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
             model.actuator_gainprm[i, :] = 0.0
             model.actuator_biasprm[i, :] = 0.0

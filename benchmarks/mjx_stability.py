@@ -309,8 +309,9 @@ def main(argv: list[str] | None = None) -> None:
         record = {"steps": steps, "totals": totals, "max_pen": max_pen, "versions": v}
         record.update(batch=args.batch, compile_s=compile_s, wall_s=wall, all=run_total)
         record.update(depth_mean=float(depth.mean()), depth_max=int(depth.max()))
-        with open(args.json, "w") as f:
-            json.dump(record, f, indent=1)
+        from coronarybench.eval.results import write_json_atomic
+
+        write_json_atomic(args.json, record)
 
 
 if __name__ == "__main__":
