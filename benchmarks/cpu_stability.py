@@ -24,6 +24,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 DEPTHS = (0, 40, 100, 200, 400)  # episode-step bins for the error table
+OVER_MM = 0.2  # issue 3's containment criterion: no wire point farther outside the lumen
 
 
 def _episodes(worker: int, workers: int, args: argparse.Namespace) -> list[dict]:
@@ -48,10 +49,13 @@ def _episodes(worker: int, workers: int, args: argparse.Namespace) -> list[dict]
         env.reset(seed=args.seed + i)
         actions = random_actions(np.random.default_rng(args.seed + i), base.config.max_steps)
         rec = {"episode": i, "case": base.cases.names[base._case], "steps": 0, "why": ""}
-        rec.update(success=False, cut=False)
+        rec.update(success=False, cut=False, max_pen_mm=-np.inf, steps_over=0)
         for a in actions:
             _, _, terminated, truncated, info = env.step(a)
             rec["steps"] += 1
+            pen = base._nav.sim.penetration()  # after the step: the containment criterion
+            rec["max_pen_mm"] = max(rec["max_pen_mm"], pen)
+            rec["steps_over"] += int(pen > OVER_MM)
             if terminated or truncated:
                 rec["why"] = info.get("sim_error_reason", "")
                 rec["success"] = bool(info["metrics"]["success"])
@@ -103,14 +107,16 @@ def main(argv: list[str] | None = None) -> None:
     print(f"Command: python benchmarks/cpu_stability.py {' '.join(argv or sys.argv[1:])}\n")
     print(
         "| control steps | episodes (cut off) | successes | sim errors | NaN / huge | outside | "
-        "force | errors per step |"
+        f"force | errors per step | steps > {OVER_MM} mm out | max pen (mm) |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    over = sum(e["steps_over"] for e in eps)
+    pen = max((e["max_pen_mm"] for e in eps), default=float("nan"))
     print(
         f"| {steps:,} | {len(eps)} ({sum(e['cut'] for e in eps)}) | "
         f"{sum(e['success'] for e in eps)} | {errors} | {causes['nonfinite']} | "
         f"{causes['outside']} | {causes['force']} | "
-        f"{100.0 * errors / max(steps, 1):.4f} % |\n"
+        f"{100.0 * errors / max(steps, 1):.4f} % | {over} | {pen:.3f} |\n"
     )
     print("| episode steps | control steps there | sim errors there | errors per step |")
     print("|---|---:|---:|---:|")
@@ -128,6 +134,7 @@ def main(argv: list[str] | None = None) -> None:
         from coronarybench.eval.results import write_json_atomic
 
         record = {"steps": steps, "errors": errors, "causes": causes, "bins": bins}
+        record.update(steps_over=over, over_mm=OVER_MM, max_pen_mm=pen)
         record.update(episodes=eps, wall_s=wall, versions=v, workers=args.workers)
         record["settings"] = args.settings
         write_json_atomic(args.json, record)

@@ -5,8 +5,11 @@
 Replays episode `--episode` of `cpu_stability.py` (reset seed and random actions seeded alike)
 up to the step before `--step`, copies the env, and runs step `--step` from the copy: as run,
 without rotation, without insertion, with no action, and as run with the model changed on the
-copy only (the contacts' or the wire joints' damping x 4; the rotation or the insertion drive
-off, that proximal joint free, so a stored twist or push is let go). For each it prints the
+copy only (the contacts' or the wire joints' damping x 4, the contacts' x 0.5; the rotation or
+the insertion drive off, that proximal joint free, so a stored twist or push is let go), with
+the walls stopped or at half speed from this step on, and with the planes carrying their
+walls' velocity (SimConfig.wall_velocity: both ways, approaching or receding walls only). For
+each it prints the
 task's wall load (the capped mean over substeps, `contact_load.control_step_load`) of the worst
 segment and how its substep forces are spread. For the step as run it then prints that
 segment's mean wall force as a magnitude and as a vector (a press keeps one direction, a rattle
@@ -18,9 +21,32 @@ piece), contact normal and force (N).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 from take_off_probe import snapshot  # benchmarks/ is the script's folder, so on sys.path
+
+
+class SlowClock:
+    """A case whose motion runs at `rate` from time t0 on (0: the walls stop where they are)."""
+
+    def __init__(self, case, t0: float, rate: float) -> None:
+        self._case, self._t0, self._rate = case, t0, rate
+
+    def __getattr__(self, name: str):
+        return getattr(self._case, name)
+
+    def _t(self, t: float) -> float:
+        return self._t0 + self._rate * (t - self._t0)
+
+    def centers_at(self, t: float, index=None):
+        return self._case.centers_at(self._t(t), index)
+
+    def catheter_at(self, t: float):
+        return self._case.catheter_at(self._t(t))
+
+    def signed_distance(self, points, t: float):
+        return self._case.signed_distance(points, self._t(t))
 
 
 def _segment_geometry(nav, s: int) -> None:
@@ -58,6 +84,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0, help="cpu_stability.py's --seed")
     p.add_argument("--split", default="train")
     p.add_argument("--substeps", type=int, default=30, help="substeps of contacts to print")
+    p.add_argument("--set", dest="settings", action="append", default=[], help="key=value")
     args = p.parse_args(argv)
     import gymnasium
     import mujoco
@@ -68,7 +95,12 @@ def main(argv: list[str] | None = None) -> None:
 
     UN_TO_N = 1.0 / MODEL_FORCE_PER_N  # noqa: N806
 
-    env = gymnasium.make("coronarybench/CoronaryNav-v0", dataset="synthetic", split=args.split)
+    from coronarybench.cli.options import parse_overrides
+
+    overrides = parse_overrides(tuple(args.settings))
+    env = gymnasium.make(
+        "coronarybench/CoronaryNav-v0", dataset="synthetic", split=args.split, **overrides
+    )
     base = env.unwrapped
     i = args.seed + args.episode
     env.reset(seed=i)
@@ -105,20 +137,48 @@ def main(argv: list[str] | None = None) -> None:
     def more_joint_damping(model) -> None:  # the wire's joint damping x 4
         model.dof_damping[:] *= 4.0
 
+    def less_damping_same_stiffness(model) -> None:  # direct solref: k kept, b x 0.5
+        tc = np.maximum(model.pair_solref[:, 0].copy(), 2.0 * model.opt.timestep)
+        model.pair_solref[:, 0] = -1.0 / tc**2
+        model.pair_solref[:, 1] = -1.0 / tc
+
+    def wall_velocity(mode: str):
+        def change(env_k) -> None:  # the planes carry their wall's velocity (moving_wall_shift)
+            sim = env_k._nav.sim
+            sim.config = dataclasses.replace(sim.config, wall_velocity=mode)
+
+        return change
+
+    def on_model(change_model):
+        return lambda env_k: change_model(env_k._nav.sim.model)
+
+    def motion_rate(rate: float):
+        def change(env_k) -> None:  # the walls' clock runs at `rate` from this step on
+            nav = env_k._nav
+            nav.sim.case = nav.case = SlowClock(nav.sim.case, nav.sim.time, rate)
+
+        return change
+
     for label, act, change in (
         ("as run", a, None),
         ("no rotation", (a[0], 0.0), None),
         ("no insertion", (0.0, a[1]), None),
         ("no action", (0.0, 0.0), None),
-        ("contact damping x4", a, more_contact_damping),
-        ("contact damping x4, same stiffness", a, stiff_more_damping),
-        ("joint damping x4", a, more_joint_damping),
-        ("rotation drive off (wire unwinds)", a, drive_off("rotate")),
-        ("insertion drive off", a, drive_off("insert")),
+        ("contact damping x4", a, on_model(more_contact_damping)),
+        ("contact damping x4, same stiffness", a, on_model(stiff_more_damping)),
+        ("joint damping x4", a, on_model(more_joint_damping)),
+        ("rotation drive off (wire unwinds)", a, on_model(drive_off("rotate"))),
+        ("insertion drive off", a, on_model(drive_off("insert"))),
+        ("walls stopped (motion frozen)", a, motion_rate(0.0)),
+        ("motion at half speed", a, motion_rate(0.5)),
+        ("contact damping x0.5, same stiffness", a, on_model(less_damping_same_stiffness)),
+        ("wall velocity in the contacts", a, wall_velocity("both")),
+        ("wall velocity, approaching walls", a, wall_velocity("approach")),
+        ("wall velocity, receding walls", a, wall_velocity("recede")),
     ):
         env_k = snapshot(before)
         if change is not None:
-            change(env_k._nav.sim.model)
+            change(env_k)
         ins = env_k._nav.sim.insertion
         env_k.step(np.asarray(act, dtype=float))
         f = np.asarray(env_k._nav._substep_forces)  # (substeps, segments) N
@@ -130,7 +190,7 @@ def main(argv: list[str] | None = None) -> None:
             f"  {label:34s} load {load.max():.2f} N on segment {s} of {f.shape[1]}; its substeps: "
             f"{int((col > 1.0).sum())} over 1 N, {int((col >= cap).sum())} at the {cap:g} N cap, "
             f"max {col.max():.1f} N; insertion {env_k._nav.sim.insertion - ins:+.2f} mm; "
-            f"{env_k._check_error()[1] or 'no error'}"
+            f"pen {env_k._nav.sim.penetration():+.2f} mm; {env_k._check_error()[1] or 'no error'}"
         )
     env_k = snapshot(before)
     nav = env_k._nav

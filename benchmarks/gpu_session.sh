@@ -47,10 +47,14 @@ T0=$(date +%s)
 step() { local t=$1; shift; echo "=== [$(( $(date +%s) - T0 ))s] timeout $t: $*" | tee -a "$L"; timeout "$t" "$@" 2>&1 | grep --line-buffered -v "import warp\|import mujoco_warp" | tee -a "$L"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$L"
 PY="python3 -P"
+# SIM_SET="key=value ..." passes each as --set to the expert, cpu_stability and mjx_stability
+# runs below (e.g. SIM_SET=sim_wall_velocity=both: a candidate default against the current).
+SETALL=()
+for kv in ${SIM_SET:-}; do SETALL+=(--set "$kv"); done
 EVAL="--dataset synthetic --split test --targets 3 --trials 2"
 if [ -n "${EXPERT:-}" ]; then
   (JAX_PLATFORMS=cpu timeout ${EXPERT_S:-560} $PY -m coronarybench.cli run --agent expert $EVAL \
-     --workers "$EXPERT" --out "$OUT/res" --quiet ${EXPERT_ARGS:-} > "$OUT/expert.log" 2>&1;
+     --workers "$EXPERT" --out "$OUT/res" --quiet "${SETALL[@]}" ${EXPERT_ARGS:-} > "$OUT/expert.log" 2>&1;
    echo "expert rc=$? [$(( $(date +%s) - T0 ))s]" >> "$OUT/expert.log") &
 fi
 # CPUSTAB=N runs benchmarks/cpu_stability.py (the random policy's sim errors on CPU MuJoCo, to
@@ -60,8 +64,18 @@ fi
 # no coronarybench (session 21 lost a call that way).
 if [ -n "${CPUSTAB:-}" ]; then
   (JAX_PLATFORMS=cpu timeout $(( ${CPUSTAB_S:-420} + 110 )) $PY benchmarks/cpu_stability.py \
-     --workers "$CPUSTAB" --max-wall ${CPUSTAB_S:-420} --json "$OUT/cpu_stability.json" \
+     --workers "$CPUSTAB" --max-wall ${CPUSTAB_S:-420} --json "$OUT/cpu_stability.json" "${SETALL[@]}" \
      > "$OUT/cpu_stability.log" 2>&1; echo "cpu_stability rc=$?" >> "$OUT/cpu_stability.log") &
+fi
+# CONTAIN=N runs issue 3's 10,000-step containment count (benchmarks/sim_cpu.py, synthetic
+# test/0-9, 1,000 random control steps each in two 500-step episodes; session 16) on N host
+# cores, into $OUT/containment.log; CONTAIN_ARGS adds options (SimConfig names, e.g. "--set
+# wall_velocity=both").
+if [ -n "${CONTAIN:-}" ]; then
+  CASES=$(printf 'synthetic:test/%s,' 0 1 2 3 4 5 6 7 8 9)
+  (JAX_PLATFORMS=cpu timeout ${CONTAIN_S:-560} $PY benchmarks/sim_cpu.py --steps 1000 \
+     --episode 500 --keep-going --cases "${CASES%,}" --workers "$CONTAIN" ${CONTAIN_ARGS:-} \
+     > "$OUT/containment.log" 2>&1; echo "containment rc=$?" >> "$OUT/containment.log") &
 fi
 # EVAL_CKPT=AGENT:FILE[,AGENT:FILE] evaluates trained policies (an earlier call's
 # policy.msgpack, carried in) on EVAL_WORKERS of the host's CPU cores each (CPU MuJoCo, JAX
@@ -78,7 +92,7 @@ if [ -n "${EVAL_CKPT:-}" ]; then
 fi
 case "${1:-}" in
 sim)
-  IT=(); SETS=()
+  IT=(); SETS=("${SETALL[@]}")
   if [ -n "${MJX_IT:-}" ]; then
     read -r it ls <<< "$MJX_IT"
     IT=(--iterations "$it" --ls-iterations "$ls")

@@ -117,6 +117,9 @@ class SimConfig:
     # and the expert lost 6 / won 2 of the 120 issue-6 episodes with one wall-force error
     # (benchmarks.md, session 13).
     contact_margin_mm: float = 0.0
+    # Local pool: the planes carry their wall's velocity into the contact law
+    # (walls.moving_wall_shift): "off", "both", "approach", "recede".
+    wall_velocity: str = "off"
     piece_mm: float = 4.0  # local pool: pieces per segment = max(2, ceil(l / piece_mm))
     piece_sample_mm: float = 0.5  # local pool: wire samples per piece at most this far apart
     park_gap_mm: float = 0.5
@@ -174,6 +177,8 @@ class SimConfig:
             raise InputError("sim config", "substeps must be >= 1")
         if self.geodesic_walk not in ("greedy", "path"):
             raise InputError("sim config", "geodesic_walk must be 'greedy' or 'path'")
+        if self.wall_velocity not in ("off", "both", "approach", "recede"):
+            raise InputError("sim config", "wall_velocity must be off, both, approach or recede")
         if self.mjx_line_search not in ("while", "scan"):
             raise InputError("sim config", "mjx_line_search must be 'while' or 'scan'")
         for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):
@@ -196,6 +201,19 @@ class SimConfig:
             self.mjx_iterations or self.iterations,
             self.mjx_ls_iterations or self.ls_iterations,
         )
+
+    @property
+    def contact_timeconst_s(self) -> float:
+        """The contacts' solref time constant (0 in the config: 2 timesteps)."""
+        return self.contact_timeconst if self.contact_timeconst > 0.0 else 2.0 * self.timestep
+
+    @property
+    def wall_velocity_lead(self) -> float:
+        """Time (s) by which a plane moving with its wall is shifted (walls.moving_wall_shift):
+        b / k of the contacts' reference acceleration -b v - k r (2 timeconst dampratio² at full
+        impedance) less one timestep, as each substep's walls already stand where they will be
+        at its end."""
+        return 2.0 * self.contact_timeconst_s * self.contact_dampratio**2 - self.timestep
 
     @property
     def timestep(self) -> float:

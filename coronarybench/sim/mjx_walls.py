@@ -2,7 +2,8 @@
 
 `place_walls` is CpuSim._place_walls with jax.numpy: per-piece candidate balls (refreshed where
 asked, from the geodesic walk or the nearest balls in space), then `walls.place_local_pieces`
-on the moving balls and the catheter. `carried_walls` moves the last placement with the
+on the moving balls and the catheter, each piece shifted for its wall's velocity
+(`SimConfig.wall_velocity`). `carried_walls` moves the last placement with the
 displacement of each piece's source ball, for ``wall_every > 1``. Used by mjx_sim.MjxSim.
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 from coronarybench.sim.config import SimConfig
 from coronarybench.sim.mjx_bank import CaseBank, catheter_at, centers_at, displacement_of
 from coronarybench.sim.neighbours import candidate_count, distinct_radii, piece_candidates
-from coronarybench.sim.walls import place_local_pieces, placement_options
+from coronarybench.sim.walls import moving_wall_shift, place_local_pieces, placement_options
 
 __all__ = ["carried_walls", "place_walls"]
 
@@ -69,6 +70,13 @@ def place_walls(
     ball = jnp.take_along_axis(cand, jnp.maximum(src, 0)[:, None], axis=1)[:, 0]
     # The catheter moves with the ostium: ball 0 (s = 0) carries the same displacement.
     src = jnp.where(src < 0, 0, ball).astype(jnp.int32)
+    if config.wall_velocity != "off":  # each wall moves with its source ball over the substep
+        dt = jnp.asarray(config.timestep, dtype)
+        ball = jnp.append(src, 0)  # relative to the catheter (ball 0), as the wire's are
+        step = displacement_of(case, t, ball) - displacement_of(case, t - dt, ball)
+        v = (step[:-1] - step[-1]) / dt
+        tau = config.wall_velocity_lead
+        pos = moving_wall_shift(pos, quat, v, tau, config.wall_velocity, xp=jnp)
     return pos, quat, src, cand
 
 

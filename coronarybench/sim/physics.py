@@ -13,6 +13,7 @@ from coronarybench.sim.scene import Case, Scene
 from coronarybench.sim.walls import (
     Catheter,
     candidate_balls,
+    moving_wall_shift,
     place_local_pieces,
     placement_options,
     quat_z_to,
@@ -214,6 +215,15 @@ class CpuSim:
             *self.placement_inputs(t, samples, direction[seg], cath),
             **placement_options(self.config),
         )
+        self._piece_src = src
+        if self.config.wall_velocity != "off" and not case.motion.is_static:
+            # The wire's velocities are relative to the catheter (a mocap parent, moved with
+            # ball 0 at s = 0), so the walls' are taken relative to it too.
+            ball = np.append(np.maximum(self.piece_ball, 0), 0)
+            dt = self.model.opt.timestep
+            step = case.basis(t, ball) - case.basis(t - dt, ball)
+            v = (step[:-1] - step[-1]) / dt
+            tau = self.config.wall_velocity_lead
+            pos = moving_wall_shift(pos, quat, v, tau, self.config.wall_velocity)
         self.data.mocap_pos[self._wall_mocap] = pos
         self.data.mocap_quat[self._wall_mocap] = quat
-        self._piece_src = src

@@ -239,7 +239,7 @@ def _option_xml(config: SimConfig) -> str:
 
 
 def _contact_attrs(config: SimConfig, friction: float, pair: bool = True) -> str:
-    tc = config.contact_timeconst if config.contact_timeconst > 0.0 else 2.0 * config.timestep
+    tc = config.contact_timeconst_s
     mu = (
         f"{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001"
         if pair

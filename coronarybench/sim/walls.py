@@ -54,6 +54,27 @@ def quat_z_to(v, xp=np):
     return q / xp.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def moving_wall_shift(pos, quat, velocity, tau: float, mode: str = "both", xp=np):
+    """Pieces (P, 3) moved along their inward normal by tau · (v · m) for wall velocities v.
+
+    MuJoCo's contact reference acceleration is -b J qdot - k r, with J qdot the wire's normal
+    velocity alone: a mocap wall has no velocity, so a wall moving at v damps a wire that moves
+    with it, and a wire wedged across a moving lumen is squeezed by both walls (the moving
+    walls' wall-force errors, benchmarks.md session 21). Moving the plane by tau v·m with
+    tau = b / k turns the law into -b (J qdot - v·m) - k r (less a timestep where the plane
+    already stands at its end-of-step place: SimConfig.wall_velocity_lead). `mode` "approach"
+    / "recede" keeps only v·m > 0 / < 0, walls moving into / out of the lumen.
+    """
+    w, x, y, z = (quat[..., i] for i in range(4))
+    m = xp.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)], -1)
+    u = xp.sum(velocity * m, axis=-1)
+    if mode == "approach":
+        u = xp.maximum(u, 0.0)
+    elif mode == "recede":
+        u = xp.minimum(u, 0.0)
+    return pos + (tau * u)[..., None] * m
+
+
 def _perpendicular(v, xp=np):
     """A unit vector perpendicular to each row of v (xp version of geometry.any_perpendicular)."""
     a = xp.abs(v)

@@ -79,20 +79,24 @@ def test_case_bank_matches_case_arrays():
             np.testing.assert_allclose(np.asarray(sd), c.signed_distance(pts, t), atol=2e-4)
 
 
-@pytest.mark.parametrize("geodesic", ["greedy", "path", ""])
-def test_place_walls_matches_cpu_sim(geodesic):
+@pytest.mark.parametrize(
+    ("geodesic", "wall_velocity"),
+    [("greedy", "off"), ("path", "off"), ("", "off"), ("path", "both")],
+)
+def test_place_walls_matches_cpu_sim(geodesic, wall_velocity):
     """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's,
     with the geodesic candidates (the greedy walk, and the default walk chosen over all
-    pieces) and with the nearest balls in space."""
+    pieces) and with the nearest balls in space, and with the planes shifted for their
+    walls' velocity."""
     import jax.numpy as jnp
 
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
     from coronarybench.sim.neighbours import candidate_count
 
     if geodesic:
-        config = SimConfig(geodesic_walk=geodesic)
+        config = SimConfig(geodesic_walk=geodesic, wall_velocity=wall_velocity)
     else:
-        config = SimConfig(geodesic_reach_mm=0.0)
+        config = SimConfig(geodesic_reach_mm=0.0, wall_velocity=wall_velocity)
     scene = build_scene(None, load_guidewire("workhorse"), None, config)
     case = make_case(shapes.curved_tube(), MotionSpec(), scene.config)
     cpu = CpuSim(scene, case=case)

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from coronarybench.sim.config import SimConfig
 from coronarybench.sim.full_walls import full_decomposition
 from coronarybench.sim.walls import (
     Catheter,
@@ -13,6 +14,7 @@ from coronarybench.sim.walls import (
     lumen_signed_distance,
     lumen_wall,
     lumen_wall_source,
+    moving_wall_shift,
     place_local_pieces,
     quat_z_to,
 )
@@ -317,3 +319,53 @@ def _box_local(p, boxes):
         mujoco.mju_quat2Mat(m, q)
         out.append(m.reshape(3, 3).T @ (p - c))
     return np.asarray(out)
+
+
+def test_moving_wall_shift_moves_planes_along_their_inward_normal():
+    m = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -0.6, 0.8]])
+    pos, quat = np.zeros((3, 3)), quat_z_to(m)
+    v = np.array([[0.0, 0.0, 10.0], [-5.0, 3.0, 0.0], [1.0, 0.0, 0.0]])  # in, out, along
+    both = moving_wall_shift(pos, quat, v, 0.01)
+    np.testing.assert_allclose(both, [[0, 0, 0.1], [-0.05, 0, 0], [0, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(moving_wall_shift(pos, quat, v, 0.01, "approach")[1], 0.0)
+    np.testing.assert_allclose(moving_wall_shift(pos, quat, v, 0.01, "recede")[0], 0.0)
+
+
+def _riding_a_moving_floor(velocity: float, shift: bool) -> float:
+    """Mean penetration (mm) over 0.2 s of a ball pressed by gravity onto a mocap floor that
+    moves up at `velocity` (mm/s, < 0 down), after 0.3 s to settle; the floor is placed where
+    it is at the end of each step, as CpuSim places the walls."""
+    config = SimConfig(control_hz=25.0, substeps=20)  # dt 2 ms, contacts' timeconst 4 ms
+    dt, tc = config.timestep, config.contact_timeconst_s
+    xml = f"""<mujoco><option timestep="{dt}" gravity="0 0 -1000" integrator="implicitfast"/>
+      <worldbody><body name="floor" mocap="true"><geom name="p" type="plane" size="5 5 0.1"
+      contype="0" conaffinity="0"/></body><body name="ball" pos="0 0 0.5"><joint type="slide"
+      axis="0 0 1"/><geom name="b" type="sphere" size="0.5" mass="1" contype="0"
+      conaffinity="0"/></body></worldbody><contact><pair geom1="p" geom2="b" condim="1"
+      solref="{tc} 1" solimp="0.99 0.999 0.02 0.5 2"/></contact></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    quat, v = quat_z_to(np.array([[0.0, 0.0, 1.0]])), np.array([[0.0, 0.0, velocity]])
+    lead = config.wall_velocity_lead
+    pen = []
+    for i in range(250):
+        floor = np.array([[0.0, 0.0, velocity * (data.time + dt)]])
+        data.mocap_pos[0] = moving_wall_shift(floor, quat, v, lead)[0] if shift else floor[0]
+        mujoco.mj_step(model, data)
+        if i >= 150:
+            pen.append(floor[0, 2] - data.qpos[0])  # the ball's lowest point is at qpos
+    return float(np.mean(pen))
+
+
+def test_moving_wall_shift_gives_the_contact_the_walls_velocity():
+    """MuJoCo damps the ball's velocity, not its velocity relative to a mocap wall. A floor
+    pushing the ball up at 20 mm/s sinks into it by (b / k - dt) · speed = 0.12 mm; one moving
+    away at 20 mm/s holds it 0.13 mm above on average (the damping repels a ball that follows:
+    the squeeze on a wire wedged between two moving walls). The shifted plane rides as a
+    still one does, on average, both ways."""
+    still = _riding_a_moving_floor(0.0, shift=True)
+    assert abs(still) < 0.005
+    assert _riding_a_moving_floor(20.0, shift=False) - still > 0.1
+    assert _riding_a_moving_floor(-20.0, shift=False) - still < -0.1
+    assert abs(_riding_a_moving_floor(20.0, shift=True) - still) < 0.01
+    assert abs(_riding_a_moving_floor(-20.0, shift=True) - still) < 0.04
