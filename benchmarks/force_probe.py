@@ -142,6 +142,11 @@ def main(argv: list[str] | None = None) -> None:
         model.pair_solref[:, 0] = -1.0 / tc**2
         model.pair_solref[:, 1] = -1.0 / tc
 
+    def lighter_joints(model) -> None:  # the bend joints' armature x 0.1, damping kept critical
+        bend = np.flatnonzero(model.jnt_type[model.dof_jntid] == mujoco.mjtJoint.mjJNT_BALL)
+        model.dof_armature[bend] *= 0.1
+        model.dof_damping[bend] *= np.sqrt(0.1)
+
     def wall_velocity(mode: str):
         def change(env_k) -> None:  # the planes carry their wall's velocity (moving_wall_shift)
             sim = env_k._nav.sim
@@ -172,6 +177,7 @@ def main(argv: list[str] | None = None) -> None:
         ("walls stopped (motion frozen)", a, motion_rate(0.0)),
         ("motion at half speed", a, motion_rate(0.5)),
         ("contact damping x0.5, same stiffness", a, on_model(less_damping_same_stiffness)),
+        ("bend armature x0.1", a, on_model(lighter_joints)),
         ("wall velocity in the contacts", a, wall_velocity("both")),
         ("wall velocity, approaching walls", a, wall_velocity("approach")),
         ("wall velocity, receding walls", a, wall_velocity("recede")),

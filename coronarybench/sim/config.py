@@ -118,8 +118,16 @@ class SimConfig:
     # (benchmarks.md, session 13).
     contact_margin_mm: float = 0.0
     # Local pool: the planes carry their wall's velocity into the contact law
-    # (walls.moving_wall_shift): "off", "both", "approach", "recede".
-    wall_velocity: str = "off"
+    # (walls.moving_wall_shift): "off", "both", "approach" (walls moving into the lumen only)
+    # or "recede". MuJoCo's contact damps the wire's own velocity, as if a mocap wall stood
+    # still: a wall pushing the wire sank (b/k - dt)·u into it (0.12 mm at 20 mm/s), one moving
+    # away repelled a wire that followed it. With the pushing walls shifted, 10,000 random
+    # control steps on synthetic test/0-9 stay within 0.144 mm of the lumen (0.216 mm before,
+    # p99 0.05-0.09 mm against 0.12-0.15). "both" also removes the repulsion (the squeeze on
+    # a wedged wire: 2.27 -> 0.36 N on one random-policy wall-force error, 1.07 N with
+    # "approach"), but a plane shifted outward engages late: 0.208 mm on synthetic test/1
+    # (benchmarks.md, session 22).
+    wall_velocity: str = "approach"
     piece_mm: float = 4.0  # local pool: pieces per segment = max(2, ceil(l / piece_mm))
     piece_sample_mm: float = 0.5  # local pool: wire samples per piece at most this far apart
     park_gap_mm: float = 0.5

@@ -81,7 +81,7 @@ def test_case_bank_matches_case_arrays():
 
 @pytest.mark.parametrize(
     ("geodesic", "wall_velocity"),
-    [("greedy", "off"), ("path", "off"), ("", "off"), ("path", "both")],
+    [("greedy", "approach"), ("path", "approach"), ("", "approach"), ("path", "both")],
 )
 def test_place_walls_matches_cpu_sim(geodesic, wall_velocity):
     """The JAX wire kinematics and placement of the default 39-segment model give CpuSim's,

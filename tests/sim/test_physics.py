@@ -82,7 +82,8 @@ def test_random_actions_stay_inside_moving_lumen():
 
 def _check_piece_sources(sim: CpuSim) -> None:
     """CpuSim.piece_ball names the ball each placed piece's wall point lies on (measured
-    within 0.015 mm on the Y bifurcation; a wrong ball is millimetres off)."""
+    within 0.015 mm on the Y bifurcation; a wrong ball is millimetres off), give or take the
+    plane's shift for its wall's velocity (SimConfig.wall_velocity: lead x speed)."""
     ball = sim.piece_ball
     pos = sim.data.mocap_pos[sim._wall_mocap]
     start, _ = sim.segment_frames()
@@ -91,6 +92,11 @@ def _check_piece_sources(sim: CpuSim) -> None:
     assert on_ball.any() and np.all(ball < sim.case.tree.n_nodes)
     centers, radii = sim.case.centers_at(sim.time)[ball[on_ball]], sim.case.radii[ball[on_ball]]
     off = np.abs(np.linalg.norm(pos[on_ball] - centers, axis=1) - radii)
+    dt, t, idx = sim.model.opt.timestep, sim.time, np.append(ball[on_ball], 0)
+    moved = sim.case.basis(t, idx) - sim.case.basis(t - dt, idx)
+    shift = sim.config.wall_velocity_lead * np.linalg.norm(moved[:-1] - moved[-1], axis=1) / dt
+    assert shift.max() > 0.0  # the walls move, and the planes with them
+    off = off - shift
     assert off.max() < 0.05, f"{sim.case.tree.name}: a wall point {off.max():.3f} mm off its ball"
 
 
