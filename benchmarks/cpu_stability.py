@@ -164,7 +164,9 @@ def compare(paths: list[str], n: int) -> None:
                 cells.append(f"({e['steps']})")
             else:
                 cells.append("success" if e["success"] else str(e["steps"]))
+        commit = str((doc.get("versions") or {}).get("commit") or "")[:7]
         label = " ".join(f"`--set {x}`" for x in doc.get("settings") or []) or "default"
+        label += f" ({commit})" if commit and commit != "unknown" else ""
         print(f"| {label} | " + " | ".join(cells) + f" | {errors} / {seen} |")
 
 
