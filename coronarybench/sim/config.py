@@ -12,6 +12,7 @@ from coronarybench.errors import InputError
 
 WALL_MODES = ("local", "full")
 SOLVERS = ("Newton", "CG")
+WALL_VELOCITY_MODES = ("off", "both", "approach", "recede")
 
 
 @dataclass(frozen=True)
@@ -185,8 +186,8 @@ class SimConfig:
             raise InputError("sim config", "substeps must be >= 1")
         if self.geodesic_walk not in ("greedy", "path"):
             raise InputError("sim config", "geodesic_walk must be 'greedy' or 'path'")
-        if self.wall_velocity not in ("off", "both", "approach", "recede"):
-            raise InputError("sim config", "wall_velocity must be off, both, approach or recede")
+        if self.wall_velocity not in WALL_VELOCITY_MODES:
+            raise InputError("sim config", f"wall_velocity must be one of {WALL_VELOCITY_MODES}")
         if self.mjx_line_search not in ("while", "scan"):
             raise InputError("sim config", "mjx_line_search must be 'while' or 'scan'")
         for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):

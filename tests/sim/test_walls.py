@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from coronarybench.errors import InputError
 from coronarybench.sim.config import SimConfig
 from coronarybench.sim.full_walls import full_decomposition
 from coronarybench.sim.walls import (
@@ -369,3 +370,8 @@ def test_moving_wall_shift_gives_the_contact_the_walls_velocity():
     assert _riding_a_moving_floor(-20.0, shift=False) - still < -0.1
     assert abs(_riding_a_moving_floor(20.0, shift=True) - still) < 0.01
     assert abs(_riding_a_moving_floor(-20.0, shift=True) - still) < 0.04
+
+
+def test_unknown_wall_velocity_mode_is_refused():
+    with pytest.raises(InputError, match="wall_velocity"):
+        SimConfig(wall_velocity="sideways")
