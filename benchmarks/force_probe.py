@@ -8,7 +8,8 @@ without rotation, without insertion, with no action, and as run with the model c
 copy only (the contacts' or the wire joints' damping x 4, the contacts' x 0.5; the rotation or
 the insertion drive off, that proximal joint free, so a stored twist or push is let go), with
 the walls stopped or at half speed from this step on, and with the planes carrying their
-walls' velocity (SimConfig.wall_velocity: both ways, approaching or receding walls only). For
+walls' velocity or without it (SimConfig.wall_velocity: off, both ways, approaching or
+receding walls only; "as run" is the env's own setting). For
 each it prints the
 task's wall load (the capped mean over substeps, `contact_load.control_step_load`) of the worst
 segment and how its substep forces are spread. For the step as run it then prints that
@@ -178,7 +179,8 @@ def main(argv: list[str] | None = None) -> None:
         ("motion at half speed", a, motion_rate(0.5)),
         ("contact damping x0.5, same stiffness", a, on_model(less_damping_same_stiffness)),
         ("bend armature x0.1", a, on_model(lighter_joints)),
-        ("wall velocity in the contacts", a, wall_velocity("both")),
+        ("wall velocity off (before session 22)", a, wall_velocity("off")),
+        ("wall velocity, both ways", a, wall_velocity("both")),
         ("wall velocity, approaching walls", a, wall_velocity("approach")),
         ("wall velocity, receding walls", a, wall_velocity("recede")),
     ):

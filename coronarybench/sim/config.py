@@ -221,8 +221,8 @@ class SimConfig:
         """Time (s) by which a plane moving with its wall is shifted (walls.moving_wall_shift):
         b / k of the contacts' reference acceleration -b v - k r (2 timeconst dampratio² at full
         impedance) less one timestep, as each substep's walls already stand where they will be
-        at its end."""
-        return 2.0 * self.contact_timeconst_s * self.contact_dampratio**2 - self.timestep
+        at its end (never below 0)."""
+        return max(0.0, 2.0 * self.contact_timeconst_s * self.contact_dampratio**2 - self.timestep)
 
     @property
     def timestep(self) -> float:

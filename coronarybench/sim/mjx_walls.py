@@ -9,6 +9,8 @@ displacement of each piece's source ball, for ``wall_every > 1``. Used by mjx_si
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,7 +18,12 @@ import numpy as np
 from coronarybench.sim.config import SimConfig
 from coronarybench.sim.mjx_bank import CaseBank, catheter_at, centers_at, displacement_of
 from coronarybench.sim.neighbours import candidate_count, distinct_radii, piece_candidates
-from coronarybench.sim.walls import moving_wall_shift, place_local_pieces, placement_options
+from coronarybench.sim.walls import (
+    moving_wall_shift,
+    place_local_pieces,
+    placement_options,
+    relative_wall_velocity,
+)
 
 __all__ = ["carried_walls", "place_walls"]
 
@@ -72,9 +79,7 @@ def place_walls(
     src = jnp.where(src < 0, 0, ball).astype(jnp.int32)
     if config.wall_velocity != "off":  # each wall moves with its source ball over the substep
         dt = jnp.asarray(config.timestep, dtype)
-        ball = jnp.append(src, 0)  # relative to the catheter (ball 0), as the wire's are
-        step = displacement_of(case, t, ball) - displacement_of(case, t - dt, ball)
-        v = (step[:-1] - step[-1]) / dt
+        v = relative_wall_velocity(partial(displacement_of, case), t, dt, src, xp=jnp)
         tau = config.wall_velocity_lead
         pos = moving_wall_shift(pos, quat, v, tau, config.wall_velocity, xp=jnp)
     return pos, quat, src, cand

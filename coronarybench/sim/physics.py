@@ -17,6 +17,7 @@ from coronarybench.sim.walls import (
     place_local_pieces,
     placement_options,
     quat_z_to,
+    relative_wall_velocity,
 )
 
 
@@ -217,12 +218,8 @@ class CpuSim:
         )
         self._piece_src = src
         if self.config.wall_velocity != "off" and not case.motion.is_static:
-            # The wire's velocities are relative to the catheter (a mocap parent, moved with
-            # ball 0 at s = 0), so the walls' are taken relative to it too.
-            ball = np.append(np.maximum(self.piece_ball, 0), 0)
-            dt = self.model.opt.timestep
-            step = case.basis(t, ball) - case.basis(t - dt, ball)
-            v = (step[:-1] - step[-1]) / dt
+            ball = np.maximum(self.piece_ball, 0)  # the catheter moves with ball 0
+            v = relative_wall_velocity(case.basis, t, self.model.opt.timestep, ball)
             tau = self.config.wall_velocity_lead
             pos = moving_wall_shift(pos, quat, v, tau, self.config.wall_velocity)
         self.data.mocap_pos[self._wall_mocap] = pos

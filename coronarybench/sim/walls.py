@@ -54,6 +54,15 @@ def quat_z_to(v, xp=np):
     return q / xp.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def relative_wall_velocity(displacement, t, dt: float, ball, xp=np):
+    """Velocity (P, 3) over the substep ending at t of the walls on balls `ball` (P,), from
+    `displacement(t, index)` (MotionBasis or mjx_bank.displacement_of), relative to ball 0
+    (s = 0, where the catheter is): the wire's velocities are relative to its mocap parent."""
+    idx = xp.append(ball, 0)
+    step = displacement(t, idx) - displacement(t - dt, idx)
+    return (step[:-1] - step[-1]) / dt
+
+
 def moving_wall_shift(pos, quat, velocity, tau: float, mode: str = "both", xp=np):
     """Pieces (P, 3) moved along their inward normal by tau · (v · m) for wall velocities v.
 

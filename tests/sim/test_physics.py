@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire
+from coronarybench.sim.walls import relative_wall_velocity
 from coronarybench.vessels import shapes
 
 
@@ -92,9 +93,8 @@ def _check_piece_sources(sim: CpuSim) -> None:
     assert on_ball.any() and np.all(ball < sim.case.tree.n_nodes)
     centers, radii = sim.case.centers_at(sim.time)[ball[on_ball]], sim.case.radii[ball[on_ball]]
     off = np.abs(np.linalg.norm(pos[on_ball] - centers, axis=1) - radii)
-    dt, t, idx = sim.model.opt.timestep, sim.time, np.append(ball[on_ball], 0)
-    moved = sim.case.basis(t, idx) - sim.case.basis(t - dt, idx)
-    shift = sim.config.wall_velocity_lead * np.linalg.norm(moved[:-1] - moved[-1], axis=1) / dt
+    v = relative_wall_velocity(sim.case.basis, sim.time, sim.model.opt.timestep, ball[on_ball])
+    shift = sim.config.wall_velocity_lead * np.linalg.norm(v, axis=1)
     assert shift.max() > 0.0  # the walls move, and the planes with them
     off = off - shift
     assert off.max() < 0.05, f"{sim.case.tree.name}: a wall point {off.max():.3f} mm off its ball"

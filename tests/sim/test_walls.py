@@ -361,7 +361,7 @@ def _riding_a_moving_floor(velocity: float, shift: bool) -> float:
 def test_moving_wall_shift_gives_the_contact_the_walls_velocity():
     """MuJoCo damps the ball's velocity, not its velocity relative to a mocap wall. A floor
     pushing the ball up at 20 mm/s sinks into it by (b / k - dt) · speed = 0.12 mm; one moving
-    away at 20 mm/s holds it 0.13 mm above on average (the damping repels a ball that follows:
+    away at 20 mm/s holds it over 0.1 mm above on average (the damping repels a ball that follows:
     the squeeze on a wire wedged between two moving walls). The shifted plane rides as a
     still one does, on average, both ways."""
     still = _riding_a_moving_floor(0.0, shift=True)
