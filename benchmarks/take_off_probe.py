@@ -2,6 +2,8 @@
 
     .venv/bin/python benchmarks/take_off_probe.py --case 16 --target 0
     .venv/bin/python benchmarks/take_off_probe.py --case 2 --target 0 --before 4 --push 0.25
+    .venv/bin/python benchmarks/take_off_probe.py --case 16 --target 0 --catch --only-catch \
+        --set guidewire=workhorse-sb --set motion=static
 
 The scripted expert's failures on the synthetic test split are at sharp take-offs (>= 53 deg)
 into narrow side branches (< 0.7 of the parent's radius). This separates the controller from
@@ -14,7 +16,10 @@ continuation from the same state is the first row. With ``--pull-back``: also go
 past the opening, roll in place, draw the tip back slowly to 3 mm before it, then push (an
 operator's way into a side branch). ``--pull-tip F ...``: pushes with an external force of F N
 on the tip body toward the branch's centreline 4 mm past the take-off: if these enter and the
-others do not, the walls leave the opening open and the wire does not reach it. Per manoeuvre:
+others do not, the walls leave the opening open and the wire does not reach it. ``--catch
+[P ...]``: closed-loop pull-backs (`BendCatch`: the roll keeps the J-tip's bend on the
+branch's side while the wire is drawn back, then a push at P from the branch's mouth). Per
+manoeuvre:
 whether the tip entered the branch (its projection on the planned path `--enter` mm past the
 take-off, on the path), the furthest arclength reached on the path, the least remaining path,
 the largest wall load. A take-off that no manoeuvre enters is a limit of the wire and walls,
@@ -30,8 +35,9 @@ import sys
 import numpy as np
 
 from coronarybench.agents import make_agent
-from coronarybench.agents.ostium import take_offs
-from coronarybench.agents.polyline import point_at, project_on_polyline
+from coronarybench.agents.expert import ROLL_PER_STEP
+from coronarybench.agents.ostium import ostium_axes, ostium_frame, take_offs
+from coronarybench.agents.polyline import point_at, point_back, project_on_polyline
 from coronarybench.cli.options import parse_overrides
 from coronarybench.eval.protocol import trial_seed
 from coronarybench.sim.contact_load import MODEL_FORCE_PER_N
@@ -67,6 +73,49 @@ def run_manoeuvre(env: CoronaryNavEnv, info: dict, actions, agent, s_j: float, e
         if term or trunc:
             break
     return entered, s_max, rem_min, force
+
+
+class BendCatch:
+    """Closed-loop pull-back (``--catch``): push to `over_mm` past the junction, then draw the
+    wire back at `pull` with the roll keeping the J-tip's bend toward the branch's side; once
+    the tip is in the branch's mouth (`mouth_along` mm along the branch's first 4 mm, within
+    `mouth_off` mm of that axis) push at `push` with the bend aimed along the branch. Privileged
+    state, as the expert's (agents/ostium.py's frame). `caught`: the step the mouth was reached."""
+
+    def __init__(self, s_j: float, over_mm: float, pull: float, push: float, gain: float = 0.7):
+        self.s_j, self.over_mm, self.pull, self.push, self.gain = s_j, over_mm, pull, push, gain
+        self.mouth_along, self.mouth_off = 0.5, 0.8
+        self.phase, self.step, self.caught = "over", 0, None
+
+    def _roll_to(self, info: dict, direction: np.ndarray) -> float:
+        """Roll command turning the J-tip's bend (against the wire 2.5-4.5 mm behind the tip)
+        toward `direction` about the shaft."""
+        wire = np.asarray(info["wire_points"])
+        shaft = point_back(wire, 2.5) - point_back(wire, 4.5)
+        shaft /= max(np.linalg.norm(shaft), 1e-9)
+        d = np.asarray(info["tip_direction"])
+        bend, want = d - shaft * (d @ shaft), direction - shaft * (direction @ shaft)
+        angle = float(np.arctan2(np.cross(bend, want) @ shaft, bend @ want))
+        return float(np.clip(self.gain * angle / ROLL_PER_STEP, -1.0, 1.0))
+
+    def act(self, obs, info: dict) -> np.ndarray:
+        self.step += 1
+        path, tip = np.asarray(info["planned_path"]), np.asarray(info["tip"])
+        _, _, side = ostium_axes(path, self.s_j)
+        x = float(ostium_frame(path, self.s_j, tip)[0, 0])
+        a, b = point_at(path, self.s_j), point_at(path, self.s_j + 4.0)
+        axis = (b - a) / max(np.linalg.norm(b - a), 1e-9)
+        along = float((tip - a) @ axis)
+        off = float(np.linalg.norm(tip - a - along * axis))
+        if self.phase == "over" and x > self.over_mm:
+            self.phase = "back"
+        if self.phase == "back" and along > self.mouth_along and off < self.mouth_off:
+            self.phase, self.caught = "push", self.step
+        if self.phase == "over":
+            return np.array([0.3, self._roll_to(info, side)], dtype=np.float32)
+        if self.phase == "back":
+            return np.array([self.pull, self._roll_to(info, side)], dtype=np.float32)
+        return np.array([self.push, self._roll_to(info, b - a)], dtype=np.float32)
 
 
 def add_episode_args(ap: argparse.ArgumentParser) -> None:
@@ -125,6 +174,15 @@ def main() -> None:
     ap.add_argument("--pull-back", action="store_true", help="also pull-back manoeuvres")
     ap.add_argument("--over", type=float, default=3.0, help="pull-back: go this far past (mm)")
     ap.add_argument("--only-pull-back", action="store_true", help="no roll-and-push manoeuvres")
+    ap.add_argument("--only-catch", action="store_true", help="with --catch: nothing else")
+    ap.add_argument(
+        "--catch",
+        type=float,
+        nargs="*",
+        default=None,
+        help="closed-loop pull-backs (BendCatch), one per push speed given (default 0.08 0.15 "
+        "0.25): 5 mm past, back at -0.15 with the bend on the branch side, push from the mouth",
+    )
     args = ap.parse_args()
 
     env, agent, info, s_j, r_parent, step = drive_to_take_off(args)
@@ -161,14 +219,25 @@ def main() -> None:
                 if n or sign > 0:
                     label = f"over, roll {sign:+.0f} x{n}, pull, push"
                     plans.append((label, over + [(0.0, sign)] * n + back + push))
+    catches = {}
+    if args.catch is not None:
+        for speed in args.catch or [0.08, 0.15, 0.25]:
+            label = f"catch, push {speed:g}"
+            catches[label] = BendCatch(s_j, 5.0, -0.15, speed)
+            plans.append((label, [None] * 60))
+        if args.only_catch:
+            plans = [p for p in plans if p[0] in catches]
     print(f"{'manoeuvre':28s} entered  s max  rem min  F max (N)")
     n_in = 0
     for label, actions in plans:
-        probe_agent = copy.deepcopy(agent)
+        probe_agent = catches.get(label) or copy.deepcopy(agent)
         entered, s_max, rem_min, force = run_manoeuvre(
             snapshot(env), info, actions, probe_agent, s_j, args.enter
         )
         n_in += entered
+        if label in catches:
+            at = catches[label].caught
+            label += f" (mouth: {f'step {at}' if at else 'no'})"
         print(f"{label:28s} {'yes' if entered else 'no':7s} {s_max:6.1f} {rem_min:8.1f} "
               f"{force:9.2f}")  # fmt: skip
     print(f"{n_in} of {len(plans)} manoeuvres entered the branch")

@@ -77,8 +77,12 @@ class SimConfig:
     armature_factor: float = 8.0
     # The armature uses max(k, armature_floor · max k): with armature ∝ k alone the soft tip
     # is ~100x lighter than the shaft, Newton stalls on contacts and the tip is kicked
-    # (measured: a 20 mm jump in one step). A heavier tip stays quasi-static (time constant
-    # sqrt(I / k) ≈ 56 ms at floor 1, inside a 133 ms control step).
+    # (measured: a 20 mm jump in one step). A heavier tip stays quasi-static: sqrt(I / k) is
+    # 86 ms at the tip joint at floor 1, 160 ms at the slowest (the soft section's 4 mm
+    # segments), against a 133 ms control step (benchmarks/bend_time_constants.py). A floor
+    # of 0.3 (47 / 87 ms) cut the random policy's wall-force errors (1 in 2,592 CPU steps
+    # against 3 in 1,964) but cost the expert 4 of 120 episodes, 0 won (benchmarks.md,
+    # session 23): not the default.
     armature_floor: float = 1.0
     damping_ratio: float = 1.0
     # Segment masses x mass_scale (0.12 g -> 350 g of wire). Joint armature alone leaves a
