@@ -57,6 +57,20 @@ def shaft_and_bend(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     return shaft, d - shaft * (d @ shaft)
 
 
+def bend_angle_toward(info: dict[str, Any], direction: np.ndarray) -> float:
+    """Signed angle (rad) about the wire's axis from the J-tip's bend to `direction`; 0 when
+    either is along the axis. The axis is the wire 2.5-4.5 mm behind the tip: over a longer
+    chord the parent's curvature adds a bend of its own that swings with the wire's position."""
+    wire = np.asarray(info["wire_points"])
+    shaft = point_back(wire, 2.5) - point_back(wire, 4.5)
+    shaft /= max(np.linalg.norm(shaft), 1e-9)
+    d = np.asarray(info["tip_direction"])
+    bend, want = d - shaft * (d @ shaft), direction - shaft * (direction @ shaft)
+    if np.linalg.norm(bend) <= 1e-3 or np.linalg.norm(want) <= 1e-6:
+        return 0.0
+    return float(np.arctan2(np.cross(bend, want) @ shaft, bend @ want))
+
+
 class ExpertAgent:
     """Centerline-following controller (privileged; the reference for success rates)."""
 
@@ -211,19 +225,9 @@ class ExpertAgent:
             ost.s_j = ost.next_take_off(path, np.asarray(radii), s)
             if ost.s_j is None:
                 return None
-        # Aim at the branch's own direction beyond the take-off, not at a look-ahead point, and
-        # measure the J-tip's bend against the wire just behind it: over a 6 mm chord the
-        # parent's curvature adds a bend of its own that swings with the wire's position.
-        wire = np.asarray(info["wire_points"])
-        shaft = point_back(wire, 2.5) - point_back(wire, 4.5)
-        shaft /= max(np.linalg.norm(shaft), 1e-9)
-        d = np.asarray(info["tip_direction"])
-        bend = d - shaft * (d @ shaft)
+        # Aim at the branch's own direction beyond the take-off, not at a look-ahead point.
         ahead = point_at(path, ost.s_j + 3.0) - point_at(path, ost.s_j)
-        branch = ahead - shaft * (ahead @ shaft)
-        aim = 0.0
-        if np.linalg.norm(bend) > 1e-3 and np.linalg.norm(branch) > 1e-6:
-            aim = float(np.arctan2(np.cross(bend, branch) @ shaft, bend @ branch))
+        aim = bend_angle_toward(info, ahead)
         speed = ost.step(path, np.asarray(radii), tip, s, dist, aim)
         # The watchdog starts afresh once the path follower takes over again.
         self._best, self._since_best, self._rem_min, self._slack_ref = np.inf, 0, np.inf, np.inf

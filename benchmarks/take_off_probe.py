@@ -35,9 +35,9 @@ import sys
 import numpy as np
 
 from coronarybench.agents import make_agent
-from coronarybench.agents.expert import ROLL_PER_STEP
+from coronarybench.agents.expert import ROLL_PER_STEP, bend_angle_toward
 from coronarybench.agents.ostium import ostium_axes, ostium_frame, take_offs
-from coronarybench.agents.polyline import point_at, point_back, project_on_polyline
+from coronarybench.agents.polyline import point_at, project_on_polyline
 from coronarybench.cli.options import parse_overrides
 from coronarybench.eval.protocol import trial_seed
 from coronarybench.sim.contact_load import MODEL_FORCE_PER_N
@@ -88,14 +88,8 @@ class BendCatch:
         self.phase, self.step, self.caught = "over", 0, None
 
     def _roll_to(self, info: dict, direction: np.ndarray) -> float:
-        """Roll command turning the J-tip's bend (against the wire 2.5-4.5 mm behind the tip)
-        toward `direction` about the shaft."""
-        wire = np.asarray(info["wire_points"])
-        shaft = point_back(wire, 2.5) - point_back(wire, 4.5)
-        shaft /= max(np.linalg.norm(shaft), 1e-9)
-        d = np.asarray(info["tip_direction"])
-        bend, want = d - shaft * (d @ shaft), direction - shaft * (direction @ shaft)
-        angle = float(np.arctan2(np.cross(bend, want) @ shaft, bend @ want))
+        """Roll command turning the J-tip's bend toward `direction` (the expert's measure)."""
+        angle = bend_angle_toward(info, direction)
         return float(np.clip(self.gain * angle / ROLL_PER_STEP, -1.0, 1.0))
 
     def act(self, obs, info: dict) -> np.ndarray:
