@@ -22,6 +22,8 @@ class SimConfig:
     wall_mode: str = "local"
     control_hz: float = 7.5
     substeps: int = 67  # physics steps per control step; timestep = 1 / (control_hz · substeps)
+    # 45 (1.5x cheaper) kept the expert (84/120 against 85) but put the 10,000-step
+    # containment at 0.199 mm, the bound itself; 34 reached 0.38 mm (benchmarks.md session 24).
     integrator: str = "implicitfast"  # actuator and joint damping integrated implicitly
     solver: str = "Newton"
     # Newton needs > 30 iterations in rare jammed states (many contacts on a mass-scaled chain);
