@@ -9,7 +9,7 @@ MJWarp keeps rows only for the contacts found, sparse Jacobians, per-world solve
 and the whole step in one CUDA graph. This script times `mujoco_warp.step` (the copy bundled
 in mujoco-mjx, needs `warp-lang`, mujoco-mjx's `warp` extra) and, for the same states,
 `mjx.step` as MjxSim runs it (dense, the `while` line search, float32 at "highest" matmul
-precision).
+precision). Both solve to `--tolerance` (default SimConfig.mjx_tolerance, 1e-6).
 
 States: CPU random-policy episodes (benchmarks/mjx_solver_iterations.py's `snapshots`: the
 case-free `local` scene, walls placed where the wire is), after control steps start,
@@ -75,13 +75,18 @@ def _timed(fn, repeat: int, sync) -> float:
     return (time.perf_counter() - t0) / repeat
 
 
-def run_warp(model, datas: list, batch: int, n: int, repeat: int, solver: str) -> dict:
+def run_warp(
+    model, datas: list, batch: int, n: int, repeat: int, solver: str, tolerance: float
+) -> dict:
     """MJWarp: one step compiles the kernels, n steps from the states, then timed calls."""
     import warp as wp
     from mujoco.mjx.third_party import mujoco_warp as mjw
 
     m = copy.copy(model)
     m.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver.upper()}")
+    # the CPU model's own tolerance (1e-8) is below float32's reach: session 24's Warp rows ran
+    # with it, before this option, and CG then ran to its cap in some worlds
+    m.opt.tolerance = tolerance
     # MJWarp prints a warning each time a world's solver hits its iteration cap (CG did,
     # session 24); the table's mean / max come from the last substep's counts instead
     d0 = copy.copy(datas[0])
@@ -133,7 +138,9 @@ def run_warp(model, datas: list, batch: int, n: int, repeat: int, solver: str) -
     }
 
 
-def run_jax(models: list, datas: list, batch: int, n: int, repeat: int, solver: str) -> dict:
+def run_jax(
+    models: list, datas: list, batch: int, n: int, repeat: int, solver: str, tolerance: float
+) -> dict:
     """`mjx.step` as MjxSim runs it, vmapped over the batch, n steps in one `fori_loop`."""
     import dataclasses
 
@@ -145,7 +152,7 @@ def run_jax(models: list, datas: list, batch: int, n: int, repeat: int, solver: 
     from coronarybench.sim.mjx_sim import MATMUL_PRECISION
     from coronarybench.sim.mjx_xla import mjx_model_options
 
-    config = dataclasses.replace(SimConfig(), mjx_solver=solver)
+    config = dataclasses.replace(SimConfig(), mjx_solver=solver, mjx_tolerance=tolerance)
     ms, ds = [], []
     idx = np.arange(batch) % len(datas)
     for i in idx:
@@ -197,6 +204,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--impl", default="warp:CG,warp:Newton", help="IMPL:SOLVER,... (warp, jax)")
     p.add_argument("--substeps", type=int, default=None, help="default: SimConfig's per step")
     p.add_argument("--repeat", type=int, default=3, help="timed control steps")
+    p.add_argument("--tolerance", type=float, default=None, help="default: SimConfig's MJX one")
     p.add_argument("--json", metavar="FILE")
     args = p.parse_args(argv)
     impls = [tuple(s.split(":")) for s in args.impl.split(",")]
@@ -211,6 +219,7 @@ def main(argv: list[str] | None = None) -> None:
     from coronarybench.sim import SimConfig
 
     n = args.substeps or SimConfig().substeps
+    tol = args.tolerance or SimConfig().mjx_tolerance
     states = [
         s
         for case in args.cases.split(",")
@@ -222,7 +231,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"Command: python benchmarks/warp_step_cost.py {' '.join(argv or sys.argv[1:])}")
     print(
         f"\n{len(states)} states of {args.cases} (control steps {args.start}.. every "
-        f"{args.every}), {n} substeps per control step, float32; jax {v.get('jax')}, "
+        f"{args.every}), {n} substeps per control step, solver tolerance {tol:g}, float32; "
+        f"jax {v.get('jax')}, "
         f"mujoco-mjx {v.get('mujoco-mjx')}, commit {v.get('commit')}\n"
     )
     print(
@@ -234,16 +244,16 @@ def main(argv: list[str] | None = None) -> None:
     for batch in (int(b) for b in args.batch.split(",")):
         for impl, solver in impls:
             if impl == "warp":
-                r = run_warp(models[0], datas, batch, n, args.repeat, solver)
+                r = run_warp(models[0], datas, batch, n, args.repeat, solver, tol)
             elif impl == "jax":
-                r = run_jax(models, datas, batch, n, args.repeat, solver)
+                r = run_jax(models, datas, batch, n, args.repeat, solver, tol)
             else:
                 sys.exit(f"error: --impl {impl}: not warp or jax")
             err = max(
                 wire_error_mm(m, d, q, ref)
                 for m, d, q, ref in zip(models, datas, r.pop("qpos"), refs, strict=True)
             )
-            r.update(impl=impl, solver=solver, batch=batch, wire_error_mm=err)
+            r.update(impl=impl, solver=solver, tolerance=tol, batch=batch, wire_error_mm=err)
             rate = batch / r["sec_per_control_step"]
             r.update(control_steps_per_s=rate, physics_steps_per_s=rate * n)
             it = f"{r['niter_mean']:.1f} / {r['niter_max']}" if "niter_mean" in r else "n/a"
