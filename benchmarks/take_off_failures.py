@@ -26,17 +26,20 @@ from coronarybench.tasks.config import default_config
 from coronarybench.vessels.curves import arclength
 
 
-def sharpest_take_off(tree, node: int, max_ratio: float) -> tuple[float, float]:
-    """(turn in degrees, mm from it to the target) of the sharpest take-off into a narrower
-    branch (agents/ostium.py's `take_off_turns`) on the path from the inlet to `node`; zeros
-    if there is none."""
+def sharpest_take_off(tree, node: int, max_ratio: float) -> tuple[float, ...]:
+    """(turn in degrees, mm from it to the target, its arclength from the inlet, the parent's
+    and the branch's radius 3 mm either side) of the sharpest take-off into a narrower branch
+    (agents/ostium.py's `take_off_turns`) on the path from the inlet to `node`; zeros if there
+    is none."""
     path = tree.path_to_inlet(int(node))
     pts = tree.points[path]
     found = take_off_turns(pts, tree.radii[path], min_turn_rad=0.0, max_ratio=max_ratio)
     if not found:
-        return 0.0, 0.0
-    s, _, turn = max(found, key=lambda x: x[2])
-    return float(np.degrees(turn)), float(arclength(pts)[-1] - s)
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    s, r_in, turn = max(found, key=lambda x: x[2])
+    sp = arclength(pts)
+    r_out = float(np.interp(s + 3.0, sp, tree.radii[path]))  # take_off_turns' span
+    return float(np.degrees(turn)), float(sp[-1] - s), float(s), float(r_in), r_out
 
 
 def main() -> None:
@@ -44,6 +47,8 @@ def main() -> None:
     ap.add_argument("results", help="a results JSON file")
     ap.add_argument("--max-ratio", type=float, default=0.75, help="child / parent radius below")
     ap.add_argument("--bins", default="0,30,45,53,60,90", help="turn bins (deg) for the summary")
+    ap.add_argument("--sharp", type=float, default=45.0, help="turn (deg) of the depth summary")
+    ap.add_argument("--depth-bins", default="0,35,100,250", help="take-off arclength bins (mm)")
     args = ap.parse_args()
     doc = load_results(args.results)
     cfg = default_config()
@@ -58,16 +63,28 @@ def main() -> None:
         nodes = case_targets(
             tree, case, cfg.n_targets, cfg.target_min_distance_mm, cfg.target_min_radius_mm
         )
-        turn, beyond = sharpest_take_off(tree, int(nodes[target]), args.max_ratio)
-        rows.append((case, target, sum(fails[(case, target)]), len(fails[(case, target)]), turn))
-        print(f"{case:20s} target {target:2d}: {sum(fails[(case, target)])}/"
-              f"{len(fails[(case, target)])} failed | sharpest narrow take-off {turn:3.0f} deg, "
-              f"target {beyond:5.1f} mm beyond")  # fmt: skip
+        turn, beyond, s_j, r_in, r_out = sharpest_take_off(tree, int(nodes[target]), args.max_ratio)
+        n_f, n = sum(fails[(case, target)]), len(fails[(case, target)])
+        rows.append((case, target, n_f, n, turn, s_j))
+        print(f"{case:20s} target {target:2d}: {n_f}/{n} failed | sharpest narrow take-off "
+              f"{turn:3.0f} deg, target {beyond:5.1f} mm beyond | at {s_j:5.1f} mm, "
+              f"r {r_in:.2f} -> {r_out:.2f} mm")  # fmt: skip
     edges = [float(x) for x in args.bins.split(",")]
     print("\n| sharpest narrow take-off (deg) | (case, target) pairs | episodes | failed |")
     print("|---|---:|---:|---:|")
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         sel = [r for r in rows if lo <= r[4] < hi or (hi == edges[-1] and r[4] == hi)]
+        n_ep, n_f = sum(r[3] for r in sel), sum(r[2] for r in sel)
+        print(f"| {lo:g}-{hi:g} | {len(sel)} | {n_ep} | {n_f} ({100 * n_f / max(n_ep, 1):.0f} %) |")
+    # the sharp take-offs again, by how deep in the tree they lie (session 24: the deep ones
+    # fail, also with static walls)
+    sharp = [r for r in rows if r[4] >= args.sharp]
+    depths = [float(x) for x in args.depth_bins.split(",")]
+    print(f"\n| take-off at (mm from the inlet), turns >= {args.sharp:g} deg | (case, target) "
+          "pairs | episodes | failed |")  # fmt: skip
+    print("|---|---:|---:|---:|")
+    for lo, hi in zip(depths[:-1], depths[1:], strict=True):
+        sel = [r for r in sharp if lo <= r[5] < hi]
         n_ep, n_f = sum(r[3] for r in sel), sum(r[2] for r in sel)
         print(f"| {lo:g}-{hi:g} | {len(sel)} | {n_ep} | {n_f} ({100 * n_f / max(n_ep, 1):.0f} %) |")
 

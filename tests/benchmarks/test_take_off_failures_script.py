@@ -27,3 +27,6 @@ def test_failures_are_grouped_by_take_off(tmp_path):
     ).stdout
     assert "synthetic:test/16    target  0: 2/2 failed | sharpest narrow take-off  53 deg" in out
     assert "| 53-60 | 2 | 4 | 2 (50 %) |" in out and "| 0-30 | 0 | 0 | 0 (0 %) |" in out
+    # the take-off lies 48.8 mm from the inlet: both pairs in the middle depth bin
+    assert "at  48.8 mm, r 1.70 -> 0.88 mm" in out
+    assert "| 35-100 | 2 | 4 | 2 (50 %) |" in out and "| 100-250 | 0 | 0 | 0 (0 %) |" in out
