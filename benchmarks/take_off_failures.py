@@ -42,6 +42,19 @@ def sharpest_take_off(tree, node: int, max_ratio: float) -> tuple[float, ...]:
     return float(np.degrees(turn)), float(sp[-1] - s), float(s), float(r_in), r_out
 
 
+def print_bins(title: str, rows: list[tuple], col: int, bins: str) -> None:
+    """Markdown table of the pairs, episodes and failures of `rows` (case, target, failed,
+    trials, ...) binned by `rows[k][col]` at the comma-separated edges `bins` (the last bin
+    holds its upper edge)."""
+    edges = [float(x) for x in bins.split(",")]
+    print(f"\n| {title} | (case, target) pairs | episodes | failed |")
+    print("|---|---:|---:|---:|")
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = [r for r in rows if lo <= r[col] < hi or (hi == edges[-1] and r[col] == hi)]
+        n_ep, n_f = sum(r[3] for r in sel), sum(r[2] for r in sel)
+        print(f"| {lo:g}-{hi:g} | {len(sel)} | {n_ep} | {n_f} ({100 * n_f / max(n_ep, 1):.0f} %) |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("results", help="a results JSON file")
@@ -69,24 +82,12 @@ def main() -> None:
         print(f"{case:20s} target {target:2d}: {n_f}/{n} failed | sharpest narrow take-off "
               f"{turn:3.0f} deg, target {beyond:5.1f} mm beyond | at {s_j:5.1f} mm, "
               f"r {r_in:.2f} -> {r_out:.2f} mm")  # fmt: skip
-    edges = [float(x) for x in args.bins.split(",")]
-    print("\n| sharpest narrow take-off (deg) | (case, target) pairs | episodes | failed |")
-    print("|---|---:|---:|---:|")
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        sel = [r for r in rows if lo <= r[4] < hi or (hi == edges[-1] and r[4] == hi)]
-        n_ep, n_f = sum(r[3] for r in sel), sum(r[2] for r in sel)
-        print(f"| {lo:g}-{hi:g} | {len(sel)} | {n_ep} | {n_f} ({100 * n_f / max(n_ep, 1):.0f} %) |")
+    print_bins("sharpest narrow take-off (deg)", rows, 4, args.bins)
     # the sharp take-offs again, by how deep in the tree they lie (session 24: the deep ones
     # fail, also with static walls)
     sharp = [r for r in rows if r[4] >= args.sharp]
-    depths = [float(x) for x in args.depth_bins.split(",")]
-    print(f"\n| take-off at (mm from the inlet), turns >= {args.sharp:g} deg | (case, target) "
-          "pairs | episodes | failed |")  # fmt: skip
-    print("|---|---:|---:|---:|")
-    for lo, hi in zip(depths[:-1], depths[1:], strict=True):
-        sel = [r for r in sharp if lo <= r[5] < hi]
-        n_ep, n_f = sum(r[3] for r in sel), sum(r[2] for r in sel)
-        print(f"| {lo:g}-{hi:g} | {len(sel)} | {n_ep} | {n_f} ({100 * n_f / max(n_ep, 1):.0f} %) |")
+    title = f"take-off at (mm from the inlet), turns >= {args.sharp:g} deg"
+    print_bins(title, sharp, 5, args.depth_bins)
 
 
 if __name__ == "__main__":

@@ -32,9 +32,7 @@ import time
 
 import mujoco
 import numpy as np
-
-# MjData fields that make up a state (mj_getState's integration state) and go to every world.
-STATE = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "mocap_pos", "mocap_quat")
+from mjx_stability import STATE_FIELDS as STATE  # MuJoCo's integration state
 
 
 def tiled(datas: list, batch: int) -> dict[str, np.ndarray]:
@@ -154,15 +152,16 @@ def run_jax(
 
     config = dataclasses.replace(SimConfig(), mjx_solver=solver, mjx_tolerance=tolerance)
     ms, ds = [], []
-    idx = np.arange(batch) % len(datas)
-    for i in idx:
-        m = copy.copy(models[i])
+    for m, d in zip(models, datas, strict=True):
+        m, d = copy.copy(m), copy.copy(d)
         mjx_model_options(m, config, "dense")
-        d = copy.copy(datas[i])
         mujoco.mj_forward(m, d)  # the constraint rows in MJX's dense layout
         ms.append(m)
         ds.append(d)
+    # the S states once, then world i takes state i mod S
+    idx = np.arange(batch) % len(datas)
     mx, bp, bq, dx = batched_inputs(ms, ds)
+    bp, bq, dx = jax.tree.map(lambda x: x[idx], (bp, bq, dx))
     step = jax.vmap(_one_step, in_axes=(None, 0, 0, 0))
 
     def control(d):
@@ -207,6 +206,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--tolerance", type=float, default=None, help="default: SimConfig's MJX one")
     p.add_argument("--json", metavar="FILE")
     args = p.parse_args(argv)
+    from coronarybench.sim.mjx_xla import cpu_backend_env
+
+    os.environ.update(cpu_backend_env())  # before JAX starts: batched LAPACK hangs on CPU
     impls = [tuple(s.split(":")) for s in args.impl.split(",")]
     if any(i == "warp" for i, _ in impls):
         try:

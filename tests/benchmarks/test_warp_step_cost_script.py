@@ -27,15 +27,16 @@ XML = """
 """
 
 
-def _module():
+@pytest.fixture
+def mod(monkeypatch):
+    monkeypatch.syspath_prepend(str(SCRIPT.parent))  # its sibling mjx_stability.py
     spec = importlib.util.spec_from_file_location("warp_step_cost", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def test_world_i_holds_state_i_mod_s():
-    mod = _module()
+def test_world_i_holds_state_i_mod_s(mod):
     datas = [SimpleNamespace(**{f: np.full(2, float(k)) for f in mod.STATE}) for k in range(3)]
     out = mod.tiled(datas, 7)
     assert set(out) == set(mod.STATE)
@@ -43,8 +44,7 @@ def test_world_i_holds_state_i_mod_s():
     np.testing.assert_array_equal(out["qvel"][:, 0], [0, 1, 2, 0, 1, 2, 0])
 
 
-def test_wire_error_is_the_largest_body_offset_in_mm():
-    mod = _module()
+def test_wire_error_is_the_largest_body_offset_in_mm(mod):
     model = mujoco.MjModel.from_xml_string(XML)
     data = mujoco.MjData(model)
     assert list(mod.wire_bodies(model)) == [1, 2]  # not the world, not the mocap piece
@@ -58,8 +58,7 @@ def test_wire_error_is_the_largest_body_offset_in_mm():
     assert mod.wire_error_mm(model, data, bent, q) == pytest.approx(20 * np.sin(0.05))
 
 
-def test_warp_impl_without_warp_lang_is_a_clear_error(monkeypatch, capsys):
-    mod = _module()
+def test_warp_impl_without_warp_lang_is_a_clear_error(mod, monkeypatch):
     monkeypatch.setitem(sys.modules, "warp", None)  # `import warp` raises ImportError
     with pytest.raises(SystemExit) as e:
         mod.main(["--impl", "warp:CG", "--batch", "2"])
