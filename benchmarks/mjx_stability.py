@@ -2,6 +2,7 @@
 
     python benchmarks/mjx_stability.py                         # 1e6 control steps, 4096 envs
     python benchmarks/mjx_stability.py --total 20000 --batch 256 --cases 8     # a quick look
+    python benchmarks/mjx_stability.py --impl warp        # MJX on MuJoCo Warp (warp-lang)
     python benchmarks/mjx_stability.py --batch 512 --max-wall 400 --save-state a.npz
     python benchmarks/mjx_stability.py --batch 512 --max-wall 400 --load-state a.npz \
         --save-state b.npz                                      # the same count, going on
@@ -125,6 +126,7 @@ def main(argv: list[str] | None = None) -> None:
         help="task config override key=value (sim_<field> for SimConfig)",
     )
     p.add_argument("--schedule", choices=["episode", "control"], default="episode")
+    p.add_argument("--impl", choices=["jax", "warp"], default="jax", help="MJX implementation")
     p.add_argument(
         "--max-wall",
         type=float,
@@ -154,7 +156,7 @@ def main(argv: list[str] | None = None) -> None:
         dataset="synthetic",
         split=args.split,
         n_cases=args.cases,
-        sim_options={"schedule": args.schedule},
+        sim_options={"schedule": args.schedule, "impl": args.impl},
         **parse_overrides(tuple(args.settings)),
     )
     train = wrap_for_training(env, args.batch)
@@ -261,6 +263,7 @@ def main(argv: list[str] | None = None) -> None:
     dev = jax.devices()[0]
     call = {"steps": steps, "wall_s": wall, "device": getattr(dev, "device_kind", dev.platform)}
     call.update(commit=v.get("commit"), batch=args.batch, totals=dict(totals), max_pen=max_pen)
+    call.update(impl=args.impl)
     run_total = {
         "steps": prior["steps"] + steps,
         "totals": {k: prior["totals"].get(k, 0) + n for k, n in totals.items()},
@@ -276,7 +279,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     print(f"Command: python benchmarks/mjx_stability.py {' '.join(argv or sys.argv[1:])}")
     print(
-        f"{env.n_cases} {args.split} cases, {args.batch} envs, build {build_s:.0f} s, compile "
+        f"{env.n_cases} {args.split} cases, {args.batch} envs, MJX impl {args.impl}, build "
+        f"{build_s:.0f} s, compile "
         f"{compile_s:.0f} s, {timed / wall if timed else math.nan:,.0f} control steps/s (task and "
         f"resets included; {traces[0]} trace(s))\n"
     )
@@ -308,6 +312,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         record = {"steps": steps, "totals": totals, "max_pen": max_pen, "versions": v}
         record.update(batch=args.batch, compile_s=compile_s, wall_s=wall, all=run_total)
+        record.update(impl=args.impl)
         record.update(depth_mean=float(depth.mean()), depth_max=int(depth.max()))
         from coronarybench.eval.results import write_json_atomic
 

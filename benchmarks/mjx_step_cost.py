@@ -66,6 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.update(cpu_backend_env())
     import jax
     import jax.numpy as jnp
+    from mujoco import mjx
 
     from coronarybench.cli.bench import versions
     from coronarybench.cli.options import parse_overrides
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> None:
     parts = {
         "substep": lambda c, s: sim.substep(c, s.replace(data=None), s.data, jnp.int32(0)),
         "place": lambda c, s: sim._placement(c, s, s.data, sim.time(s), jnp.bool_(True)),
-        "mjx": lambda c, s: sim._mjx.step(*sim._at(c, s.data, sim.time(s))[:2]),
+        "mjx": lambda c, s: mjx.step(*sim._at(c, s.data, sim.time(s))[:2]),
         "forces": lambda c, s: segment_forces(sim.mx, s.data, sim.geom_segment, sim.n_segments),
     }
 

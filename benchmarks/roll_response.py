@@ -12,6 +12,8 @@ proximal roll: 1 is one-to-one, a negative ratio means the J-tip turned the othe
 `--joints universal` is a what-if: every ball joint of the wire becomes two hinges (bending
 only, no twist), patched into the scene builder for this process, to tell the joints' torsional
 compliance apart from the wire's whip in the vessel (CPU MuJoCo only; not a supported model).
+`--twist-damping F` is another: the damping of every ball joint's twist dof (about the
+segment's axis) x F, its bending dofs kept (patched into the compiled model).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ import coronarybench.sim.scene as scene
 from coronarybench.agents.expert import shaft_and_bend
 from coronarybench.cli.options import parse_overrides
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+NM_PER_MODEL_TORQUE = 1e-9  # g·mm²/s² -> N·m (sim/guidewire.py's units)
 
 
 def use_universal_joints() -> None:
@@ -47,6 +51,19 @@ def use_universal_joints() -> None:
     scene._wire_bodies = patched  # noqa: SLF001
 
 
+def scale_twist_damping(factor: float) -> None:
+    """Patch Scene.model: each wire ball joint's twist dof (local z) gets damping x factor."""
+    compile_model = scene.Scene.model
+
+    def patched(self):
+        m = compile_model(self)
+        ball = np.flatnonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_BALL)
+        m.dof_damping[m.jnt_dofadr[ball] + 2] *= factor
+        return m
+
+    scene.Scene.model = patched
+
+
 def roll_response(env: CoronaryNavEnv, case: int, insert: int, steps: int) -> dict[str, float]:
     """Proximal and tip roll (rad) over `steps` full-speed roll steps after `insert` pushes."""
     _, info = env.reset(seed=0, options={"case": case, "target": 0})
@@ -54,15 +71,18 @@ def roll_response(env: CoronaryNavEnv, case: int, insert: int, steps: int) -> di
     adr = sim.model.jnt_qposadr[mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
     for _ in range(insert):
         info = env.step(np.array([1.0, 0.0]))[4]
+    act = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_ACTUATOR, "rotate")
     q0, tip_roll, (_, prev) = float(sim.data.qpos[adr]), 0.0, shaft_and_bend(info)
+    torque = 0.0
     for _ in range(steps):
         info = env.step(np.array([0.0, 1.0]))[4]
+        torque += float(sim.data.actuator_force[act]) * NM_PER_MODEL_TORQUE / steps
         shaft, bend = shaft_and_bend(info)
         prev = prev - shaft * (prev @ shaft)
         tip_roll += float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
         prev = bend
     proximal = float(sim.data.qpos[adr]) - q0
-    return {"proximal": proximal, "tip": tip_roll, "ratio": tip_roll / proximal}
+    return {"proximal": proximal, "tip": tip_roll, "ratio": tip_roll / proximal, "torque": torque}
 
 
 def main() -> None:
@@ -74,9 +94,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20, help="full-speed roll steps")
     ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
     ap.add_argument("--joints", choices=["ball", "universal"], default="ball")
+    ap.add_argument("--twist-damping", type=float, default=1.0, help="twist dof damping x F")
     args = ap.parse_args()
     if args.joints == "universal":
         use_universal_joints()
+    if args.twist_damping != 1.0:
+        scale_twist_damping(args.twist_damping)
     env = CoronaryNavEnv(
         dataset=args.dataset,
         split=args.split,
@@ -91,14 +114,15 @@ def main() -> None:
         f"--split {args.split} --cases {args.cases} --insert {args.insert} --steps {args.steps}"
         + "".join(f" --set {s}" for s in args.settings)
         + (" --joints universal" if args.joints == "universal" else "")
+        + (f" --twist-damping {args.twist_damping:g}" if args.twist_damping != 1.0 else "")
     )
-    print("| case | proximal roll (rad) | tip roll (rad) | ratio |")
-    print("|---|---:|---:|---:|")
+    print("| case | proximal roll (rad) | tip roll (rad) | ratio | drive torque (N·m) |")
+    print("|---|---:|---:|---:|---:|")
     for c in (int(x) for x in args.cases.split(",")):
         r = roll_response(env, c, args.insert, args.steps)
         print(
             f"| {env.cases.names[c]} | {r['proximal']:+.2f} | {r['tip']:+.2f} "
-            f"| {r['ratio']:+.2f} |",
+            f"| {r['ratio']:+.2f} | {r['torque']:.2e} |",
             flush=True,
         )
 

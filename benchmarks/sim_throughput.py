@@ -4,13 +4,14 @@
     python benchmarks/sim_throughput.py --batch 4096 --substeps 34 --iterations 20
     python benchmarks/sim_throughput.py --batch 4096 --schedule control --wall-every 4
     python benchmarks/sim_throughput.py --batch 4096 --profile /tmp/trace   # jax.profiler
+    python benchmarks/sim_throughput.py --batch 4096 --impl warp   # MJX on MuJoCo Warp
 
 Prints a markdown table (device, versions, command) for benchmarks.md; `--json FILE` also
 writes the raw rows. Every B compiles once (compile time per row). The policy is
 benchmarks/sim_cpu.py's random one; all envs get the same action per step. Variant flags
 change SimConfig (substeps, solver iterations, segment_max_mm, ...) or MjxSim (schedule,
-wall_every, jacobian) so one can find where the GPU time goes; the physics tests only cover the
-defaults.
+wall_every, jacobian, impl) so one can find where the GPU time goes; the physics tests only cover
+the defaults. `--impl warp` (needs warp-lang) steps the physics with MJX's Warp implementation.
 """
 
 from __future__ import annotations
@@ -50,7 +51,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--piece-mm", type=float)
     p.add_argument("--wall-every", type=int, default=1)
     p.add_argument("--schedule", choices=["episode", "control"], default="episode")
-    p.add_argument("--jacobian", choices=["dense", "sparse", "auto"], default="dense")
+    p.add_argument(
+        "--jacobian",
+        choices=["dense", "sparse", "auto"],
+        help="default: dense on jax, auto on warp (MjxSim)",
+    )
+    p.add_argument("--impl", choices=["jax", "warp"], default="jax", help="MJX implementation")
     p.add_argument("--fk-unroll", type=int, default=1, help="lax.scan unroll of the wire FK")
     p.add_argument("--profile", metavar="DIR", help="jax.profiler trace of the last batch size")
     p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
@@ -85,6 +91,7 @@ def main(argv: list[str] | None = None) -> None:
         "wall_every": args.wall_every,
         "jacobian": args.jacobian,
         "fk_unroll": args.fk_unroll,
+        "impl": args.impl,
     }
     batches = [int(b) for b in args.batch.split(",") if b]
     rows = []
@@ -123,11 +130,11 @@ def main(argv: list[str] | None = None) -> None:
             f"{cpu['physics_steps_per_s']:,.0f} | - | {cpu['unstable']} | - | 1 |"
         )
     for r in rows:
-        ratio = r["control_steps_per_s"] / cpu["control_steps_per_s"] if cpu else float("nan")
+        ratio = f"{r['control_steps_per_s'] / cpu['control_steps_per_s']:,.0f}x" if cpu else "-"
         print(
             f"| {r['batch']} | {r['control_steps_per_s']:,.0f} | "
             f"{r['physics_steps_per_s']:,.0f} | {r['compile_s']:.1f} | {r['unstable']} | "
-            f"{r['max_penetration_mm']:.3f} | {ratio:,.0f}x |"
+            f"{r['max_penetration_mm']:.3f} | {ratio} |"
         )
     if args.json:
         with open(args.json, "w") as f:

@@ -193,6 +193,7 @@ def bench_mjx(
     dev = jax.devices()[0]
     return {
         "backend": "mjx",
+        "impl": sim.impl,
         "device": f"{dev.platform} ({getattr(dev, 'device_kind', '')})",
         "dtype": str(sim.dtype),
         "batch": batch,
@@ -239,6 +240,13 @@ def bench() -> None:
     "--schedule", type=click.Choice(["episode", "control"]), default="episode", show_default=True
 )
 @click.option("--wall-every", type=int, default=1, show_default=True, help="MJX variant.")
+@click.option(
+    "--impl",
+    type=click.Choice(["jax", "warp"]),
+    default="jax",
+    show_default=True,
+    help="MJX implementation (warp: MuJoCo Warp, needs warp-lang).",
+)
 @click.option("--profile", "profile_dir", default=None, help="jax.profiler trace folder (MJX).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def sim(
@@ -251,6 +259,7 @@ def sim(
     sim_set: tuple[str, ...],
     schedule: str,
     wall_every: int,
+    impl: str,
     profile_dir: str | None,
     as_json: bool,
 ) -> None:
@@ -265,7 +274,7 @@ def sim(
 
         os.environ.update(cpu_backend_env())  # before JAX starts its backend
         cache = enable_compilation_cache()
-        opts = {"schedule": schedule, "wall_every": wall_every}
+        opts = {"schedule": schedule, "wall_every": wall_every, "impl": impl}
         out = bench_mjx(spec, batch, steps, config, seed, opts, profile_dir, warmup)
         out["compilation_cache"] = cache  # compile_s is a cache load when the entry exists
     out.update({"case": spec, "sim_config": asdict(config), "versions": versions()})
@@ -273,8 +282,9 @@ def sim(
         click.echo(json.dumps(out, indent=1, default=str))
         return
     v = out["versions"]
+    name = f"{backend} ({out['impl']})" if backend == "mjx" else backend
     click.echo(
-        f"{backend} on {out['device']}: batch {out['batch']}, {steps} control steps "
+        f"{name} on {out['device']}: batch {out['batch']}, {steps} control steps "
         f"({config.substeps} substeps each) after {warmup} untimed, case {spec}"
     )
     click.echo(

@@ -14,9 +14,12 @@ parity); under vmap those counters differ per env, so `lax.cond` becomes a selec
 branches run every substep. ``schedule="control"`` counts them within each control step (the
 scan index, the same for every env), so the skipped work is really skipped.
 
+``impl="warp"`` steps the physics with MJX's Warp implementation (MuJoCo Warp, float32; needs
+warp-lang) instead of its JAX one; everything around `mjx.step` stays JAX (mjx_impl).
+
 The cases as arrays are mjx_bank's, the wire's kinematics mjx_chain's, the contact forces
-mjx_contacts' and the XLA settings mjx_xla's; the bank's and the XLA names are re-exported
-here.
+mjx_contacts', the MJX implementations mjx_impl's and the XLA settings mjx_xla's; the bank's
+and the XLA names are re-exported here.
 """
 
 from __future__ import annotations
@@ -43,13 +46,12 @@ from coronarybench.sim.mjx_bank import (
 )
 from coronarybench.sim.mjx_chain import ChainConstants, chain_constants, chain_frames
 from coronarybench.sim.mjx_contacts import contact_forces, segment_forces
-from coronarybench.sim.mjx_line_search import while_line_search
+from coronarybench.sim.mjx_impl import make_impl
 from coronarybench.sim.mjx_walls import carried_walls, place_walls
 from coronarybench.sim.mjx_xla import (
     CPU_XLA_FLAG,
     MATMUL_PRECISION,
     cpu_xla_flags,
-    mjx_model_options,
 )
 from coronarybench.sim.neighbours import candidate_count
 from coronarybench.sim.scene import Scene, wire_geom_segments
@@ -79,7 +81,7 @@ MAX_ACC = 1.0e10  # mjMAXVAL: CPU MuJoCo resets (and warns) on |qacc| above this
 class SimState:
     """One env's physics state: MJX data plus the wall-placement bookkeeping of CpuSim."""
 
-    data: Any  # mjx.Data
+    data: Any  # mjx.Data (Warp: without its unbatched fields, mjx_impl.WarpImpl.pack)
     case: jax.Array  # int32 case index into the bank
     substep: jax.Array  # int32 substeps since reset (CpuSim._substep)
     since_refresh: jax.Array  # int32 placements since the last candidate refresh
@@ -89,7 +91,9 @@ class SimState:
     piece_t: jax.Array  # time of the last placement (s)
     cath_pos: jax.Array  # (3,) catheter (wire base) pose at the last placement
     cath_quat: jax.Array  # (4,)
-    bad_acc: jax.Array  # bool: a substep of the last control step had a non-finite/huge qacc
+    # bool: a substep of the last control step had a non-finite/huge qacc (Warp: or lost
+    # contacts / constraint rows to a full pool)
+    bad_acc: jax.Array
     # (n_seg,) wall load on each wire segment over the last control step (model units):
     # contact_load.control_step_load of its largest contact force of every substep
     seg_force: jax.Array
@@ -113,8 +117,9 @@ class MjxSim:
     """Pure-JAX CpuSim for the case-free `local` scene (`build_scene(None, ...)`).
 
     `reset(bank, case, roll)` and `step(bank, state, action)` are pure; jit and vmap them.
-    `jacobian="dense"` (default) overrides MuJoCo's AUTO (sparse at nv >= 60): the chain's mass
-    matrix is dense anyway and MJX unrolls the sparse factorisation over all dof levels.
+    `jacobian` (None: "dense" on JAX, overriding MuJoCo's AUTO, sparse at nv >= 60: the chain's
+    mass matrix is dense anyway and MJX unrolls the sparse factorisation over all dof levels;
+    "auto" on Warp, which rejects dense above 60 dofs). `impl`: "jax" or "warp" (mjx_impl).
     """
 
     def __init__(
@@ -123,28 +128,25 @@ class MjxSim:
         candidates: int = 32,
         refresh: int = 8,
         schedule: str = "episode",
-        jacobian: str = "dense",
+        jacobian: str | None = None,
         wall_every: int = 1,
         fk_unroll: int | bool = 1,
+        impl: str = "jax",
     ) -> None:
         import mujoco
-        from mujoco import mjx
 
         if scene.pool is None:
             raise InputError("MjxSim", "needs the local wall mode")
         if schedule not in ("episode", "control"):
             raise InputError("MjxSim", "schedule must be 'episode' or 'control'")
-        if jacobian not in ("dense", "sparse", "auto"):
-            raise InputError("MjxSim", "jacobian must be 'dense', 'sparse' or 'auto'")
         if wall_every < 1:
             raise InputError("MjxSim", "wall_every must be >= 1")
-        self._mjx = mjx
         self.scene = scene
         self.config = scene.config
         self.model = scene.model()
-        mjx_model_options(self.model, self.config, jacobian)
-        self.mx = mjx.put_model(self.model)
-        self._d0 = mjx.make_data(self.mx)
+        self._impl = make_impl(impl, self.model, self.config, jacobian)
+        self.impl = self._impl.name
+        self.mx, self._d0 = self._impl.mx, self._impl.d0
         self.dtype = self._d0.qpos.dtype
         self.n_candidates = int(candidates)
         self.refresh = int(refresh)
@@ -182,6 +184,9 @@ class MjxSim:
         # Wire segment of every geom (-1: walls); the task applies NavConfig.tip_length_mm.
         self.geom_segment = wire_geom_segments(scene, m)
         self.n_segments = n_seg
+
+    def _segment_forces(self, d) -> jax.Array:
+        return segment_forces(self.mx, d, self.geom_segment, self.n_segments)
 
     # ------------------------------------------------------------- geometry of the wire
     def chain_frames(self, qpos, base_pos, base_quat) -> tuple[jax.Array, jax.Array]:
@@ -225,7 +230,12 @@ class MjxSim:
         return ok & ~state.bad_acc
 
     def contact_forces(self, state: SimState) -> tuple[jax.Array, jax.Array]:
-        """Per contact |force| (normal + friction, model units) and its wire segment, now."""
+        """Per contact |force| (normal + friction, model units) and its wire segment, now.
+
+        JAX only: a Warp state keeps no contacts between steps (SimState.seg_force has them).
+        """
+        if self.impl == "warp":
+            raise InputError("MjxSim.contact_forces", "impl='warp' states keep no contacts")
         return contact_forces(self.mx, state.data, self.geom_segment)
 
     # ------------------------------------------------------------- walls
@@ -297,12 +307,9 @@ class MjxSim:
         with self._tracing():
             return self._reset(bank, case, roll)
 
-    def _tracing(self) -> contextlib.ExitStack:
+    def _tracing(self) -> contextlib.AbstractContextManager:
         """What reset and step are traced under: full-float32 dots, MJX's line-search loop."""
-        stack = contextlib.ExitStack()
-        stack.enter_context(jax.default_matmul_precision(MATMUL_PRECISION))
-        stack.enter_context(while_line_search(self.config.mjx_line_search == "while"))
-        return stack
+        return self._impl.tracing()
 
     def _reset(self, bank: CaseBank, case: jax.Array, roll: jax.Array) -> SimState:
         case = jnp.asarray(case, jnp.int32)
@@ -358,9 +365,8 @@ class MjxSim:
                 lambda: self._placement(case, st, d, t, do_refresh),
                 lambda: self._carry(case, st, d, t),
             )
-        d = self._mjx.step(m, d)
-        bad = ~jnp.all(jnp.isfinite(d.qacc)) | (jnp.max(jnp.abs(d.qacc)) > MAX_ACC)
-        now = segment_forces(self.mx, d, self.geom_segment, self.n_segments)
+        d, now, lost = self._impl.step(m, d, self._segment_forces)
+        bad = ~jnp.all(jnp.isfinite(d.qacc)) | (jnp.max(jnp.abs(d.qacc)) > MAX_ACC) | lost
         return st.replace(substep=st.substep + 1, bad_acc=st.bad_acc | bad), d, now
 
     def step(self, bank: CaseBank, state: SimState, action: jax.Array) -> SimState:

@@ -73,6 +73,7 @@ def test_bench_mjx_json(tmp_path):
     assert again["compile_s"] < 0.5 * doc["compile_s"]  # loaded, not compiled
     assert again["max_penetration_mm"] == doc["max_penetration_mm"]  # the same program
     assert doc["backend"] == "mjx" and doc["batch"] == 2 and doc["cases"] == 2
+    assert doc["impl"] == "jax" and doc["sim_options"]["impl"] == "jax"
     assert doc["warmup_steps"] == 1 and doc["steps"] == 2
     assert doc["device"].startswith("cpu") and doc["dtype"] == "float32"
     assert doc["compile_s"] > 0.0 and doc["control_steps_per_s"] > 0.0

@@ -1,0 +1,53 @@
+"""benchmarks/roll_response.py: the roll transfer it measures, and its twist-damping what-if."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from coronarybench.sim.guidewire import load_guidewire
+from coronarybench.sim.scene import Scene, build_scene
+from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "roll_response.py"
+
+
+@pytest.fixture
+def mod(monkeypatch):
+    spec = importlib.util.spec_from_file_location("roll_response", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(Scene, "model", Scene.model)  # undone after the test
+    return module
+
+
+def _env(**config) -> CoronaryNavEnv:
+    return CoronaryNavEnv(
+        dataset="shape:curved", motion="static", random_initial_rotation=False, **config
+    )
+
+
+def test_less_bend_damping_passes_more_roll_to_the_tip(mod):
+    # Rolling a bent wire in place bends each joint at roll rate x bend angle: the joints'
+    # bending damping resists it (benchmarks.md, session 25), so the tip lags the hub.
+    damped = mod.roll_response(_env(), 0, insert=12, steps=6)
+    light = mod.roll_response(_env(sim_damping_ratio=0.02), 0, insert=12, steps=6)
+    assert 0.0 < damped["ratio"] < light["ratio"]
+    assert light["torque"] < damped["torque"]
+    assert np.isfinite([damped["proximal"], damped["tip"], light["proximal"]]).all()
+
+
+def test_twist_damping_patch_scales_only_the_twist_dofs(mod):
+    scene = build_scene(None, load_guidewire("workhorse"))
+    before = scene.model()
+    mod.scale_twist_damping(0.1)
+    after = scene.model()
+    ball = np.flatnonzero(before.jnt_type == mujoco.mjtJoint.mjJNT_BALL)
+    adr = before.jnt_dofadr[ball]
+    np.testing.assert_allclose(after.dof_damping[adr + 2], 0.1 * before.dof_damping[adr + 2])
+    np.testing.assert_array_equal(after.dof_damping[adr], before.dof_damping[adr])
+    np.testing.assert_array_equal(after.dof_damping[adr + 1], before.dof_damping[adr + 1])
