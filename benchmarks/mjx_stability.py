@@ -72,6 +72,53 @@ def save_state(path: str, carry, record: dict) -> int:
     return os.path.getsize(path)
 
 
+ERROR_KINDS = ("nonfinite", "outside", "force")
+DEPTH_BINS = ((1, 40), (41, 100), (101, 200), (201, 400))
+MAX_RECORDS = 20000  # per count: a JSON that stays small
+
+
+def error_records(c: dict, first_step: int) -> list[dict]:
+    """One record per env and step with a sim error, from a chunk's stats (numpy, (chunk, batch)).
+
+    `first_step` is the count's control-step index of the chunk's first step (per env), so a
+    record says where in the count, which env, which case and how deep in its episode."""
+    import numpy as np
+
+    out = []
+    err = np.stack([c["err"][k] for k in ERROR_KINDS], -1)  # (chunk, batch, kinds)
+    for t, env in zip(*np.nonzero(err.any(-1)), strict=True):
+        out.append(
+            {
+                "step": first_step + int(t),
+                "env": int(env),
+                "case": int(c["case"][t, env]),
+                "target": int(c["target"][t, env]),
+                "episode_step": int(c["depth"][t, env]),
+                "kinds": [k for k, e in zip(ERROR_KINDS, err[t, env], strict=True) if e],
+                "pen_mm": float(c["pen"][t, env]),
+            }
+        )
+    return out
+
+
+def print_error_table(errors: list[dict]) -> None:
+    """Sim errors by kind and depth into their episode, and the cases with the most."""
+    from collections import Counter
+
+    if not errors:
+        return
+    print("\n| episode steps | " + " | ".join(ERROR_KINDS) + " |")
+    print("|---|" + "---:|" * len(ERROR_KINDS))
+    for lo, hi in DEPTH_BINS:
+        sel = [e for e in errors if lo <= e["episode_step"] <= hi]
+        n = [sum(k in e["kinds"] for e in sel) for k in ERROR_KINDS]
+        print(f"| {lo}-{hi} | " + " | ".join(str(x) for x in n) + " |")
+    for kind in ERROR_KINDS:
+        top = Counter(e["case"] for e in errors if kind in e["kinds"]).most_common(8)
+        if top:
+            print(f"{kind}: cases (errors) " + ", ".join(f"{c} ({n})" for c, n in top))
+
+
 def load_state(path: str, template):
     """(carry, record): `template` (a fresh carry) with the leaves saved in `path`."""
     import jax
@@ -178,13 +225,16 @@ def main(argv: list[str] | None = None) -> None:
         traces[0] += 1  # at trace time only: a second trace means a recompile
         state, a, key, k = carry
         a, key = policy(key, k, a)
+        where = {"case": state.info["case_index"], "target": state.info["target_index"]}
+        where["depth"] = state.info["steps"] + 1  # the episode's step this one is
         state = train.step(state, a)
         m = state.metrics
         pen = m["penetration_mm"]
         counts = {name: jnp.sum(m[name]) for name in keys}
         counts["outside_0.2mm"] = jnp.sum(jnp.nan_to_num(pen, nan=0.0) > 0.2)
         counts["episodes"] = jnp.sum(state.done)
-        stats = {"max_pen": jnp.nanmax(pen), "counts": counts}
+        err = {kind: m[f"error/{kind}"] > 0 for kind in ERROR_KINDS}
+        stats = {"max_pen": jnp.nanmax(pen), "counts": counts, "err": err, "pen": pen, **where}
         return (state, a, key, k + 1), stats
 
     key = jax.random.PRNGKey(args.seed)
@@ -194,7 +244,7 @@ def main(argv: list[str] | None = None) -> None:
     carry = (state, jnp.zeros((args.batch, 2), jnp.float32), key, jnp.int32(0))
     # No weak types in the carry, so the scan's output carry has the input's exact types.
     carry = jax.tree.map(lambda x: jnp.asarray(x, dtype=x.dtype), carry)
-    prior = {"steps": 0, "totals": {}, "max_pen": -math.inf, "calls": []}
+    prior = {"steps": 0, "totals": {}, "max_pen": -math.inf, "calls": [], "errors": []}
     if args.load_state:  # the batch, key and policy counter go on; --seed is not used
         try:
             carry, prior = load_state(args.load_state, carry)
@@ -219,13 +269,17 @@ def main(argv: list[str] | None = None) -> None:
     n_calls = max(2, int(np.ceil(args.total / (args.batch * args.chunk))))
     totals = {k: 0 for k in (*keys, "outside_0.2mm", "episodes")}
     max_pen = -np.inf
+    errors: list[dict] = []
+    per_env = prior["steps"] // args.batch  # control steps per env counted before this process
 
     def count(stats) -> None:  # every chunk counts, the untimed warm-up ones too
-        nonlocal max_pen
+        nonlocal max_pen, per_env
         c = jax.device_get(stats)
         for k in totals:
             totals[k] += int(np.sum(c["counts"][k]))
         max_pen = max(max_pen, float(np.nanmax(c["max_pen"])))
+        errors.extend(error_records(c, per_env))
+        per_env += args.chunk
 
     warm_s = []  # two untimed chunks (first-run allocation, autotuned kernels)
     for _ in range(2):
@@ -269,6 +323,7 @@ def main(argv: list[str] | None = None) -> None:
         "totals": {k: prior["totals"].get(k, 0) + n for k, n in totals.items()},
         "max_pen": max(prior["max_pen"], max_pen),
         "calls": [*prior["calls"], call],
+        "errors": [*prior.get("errors", []), *errors][:MAX_RECORDS],
     }
     if args.save_state:
         size = save_state(args.save_state, carry, run_total)
@@ -309,8 +364,10 @@ def main(argv: list[str] | None = None) -> None:
             f"{t['outside_0.2mm']:,} | {pen:.3f} | {100.0 * t['sim_error'] / n:.4f} % | "
             f"{100.0 * t['sim_error'] / max(t['episodes'], 1):.2f} % |"
         )
+    print_error_table(run_total["errors"])
     if args.json:
         record = {"steps": steps, "totals": totals, "max_pen": max_pen, "versions": v}
+        record["errors"] = errors[:MAX_RECORDS]
         record.update(batch=args.batch, compile_s=compile_s, wall_s=wall, all=run_total)
         record.update(impl=args.impl)
         record.update(depth_mean=float(depth.mean()), depth_max=int(depth.max()))

@@ -24,14 +24,14 @@ def check_out_dir(out: str) -> Path:
     return path
 
 
-def parse_value(value: str) -> int | float | bool | str:
-    """A --set value as int, float, bool or text."""
+def parse_value(value: str) -> int | float | bool | str | None:
+    """A --set value as int, float, bool, None ("none") or text."""
     for cast in (int, float):
         try:
             return cast(value)
         except ValueError:
             continue
-    return {"true": True, "false": False}.get(value.lower(), value)
+    return {"true": True, "false": False, "none": None}.get(value.lower(), value)
 
 
 def parse_overrides(pairs: tuple[str, ...]) -> dict:

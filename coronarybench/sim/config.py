@@ -87,6 +87,12 @@ class SimConfig:
     # session 23): not the default.
     armature_floor: float = 1.0
     damping_ratio: float = 1.0
+    # Bend damping (x critical) of the joints more than damping_tip_mm behind the tip (None:
+    # damping_ratio). A bent wire that rolls in place turns every bent joint about a bending
+    # axis, so this damping takes the drive's roll before it reaches the tip (tip / hub roll
+    # 0.01 at 117 mm in, test/8: benchmarks.md, session 25); the tip's own joints keep theirs.
+    shaft_damping_ratio: float | None = None
+    damping_tip_mm: float = 40.0
     # Segment masses x mass_scale (0.12 g -> 350 g of wire). Joint armature alone leaves a
     # point 100 mm down the chain with I / L² ~ 0.02 g of effective mass: contact reactions
     # swung the shaft 2.7 mm across the catheter in one step (measured). Real mass scaling
@@ -194,6 +200,8 @@ class SimConfig:
             raise InputError("sim config", "geodesic_walk must be 'greedy' or 'path'")
         if self.wall_velocity not in WALL_VELOCITY_MODES:
             raise InputError("sim config", f"wall_velocity must be one of {WALL_VELOCITY_MODES}")
+        if self.damping_ratio < 0 or (self.shaft_damping_ratio or 0.0) < 0:
+            raise InputError("sim config", "damping ratios must be >= 0")
         if self.mjx_line_search not in ("while", "scan"):
             raise InputError("sim config", "mjx_line_search must be 'while' or 'scan'")
         for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):

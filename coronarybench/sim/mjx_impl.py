@@ -113,6 +113,12 @@ class WarpImpl:
             self.mx = mjx.put_model(model, impl="warp")
         except (ValueError, NotImplementedError) as err:  # e.g. dense Jacobian above 60 dofs
             raise InputError("MjxSim(impl='warp')", str(err)) from err
+        # MJWarp prints a line per world and solver (or line-search) iteration cap reached: on
+        # a GPU batch that floods the log. The caps still set their overflow bits; only the
+        # print goes (a cap is not a sim error: the state stays finite and is checked as such)
+        opt = self.mx.opt
+        quiet = int(opt._impl.warn_overflow) & ~int(Over.ITERATIONS | Over.LS_ITERATIONS)
+        self.mx = self.mx.replace(opt=opt.replace(_impl=opt._impl.replace(warn_overflow=quiet)))
         d0 = mjx.make_data(model, impl="warp", naconmax=self.ncon, njmax=self.njmax)
         # MJWarp's per-world overflow bits (sticky until reset) that mean contacts or rows lost
         self._lost = int(

@@ -185,6 +185,10 @@ def _wire_bodies(
     k_base = float(chain.joint_k[0]) if chain.n_segments > 1 else chain.base_k
     k_floor = config.armature_floor * float(max(chain.joint_k.max(initial=0.0), chain.base_k))
     distal = distal_inertia(chain, config.mass_scale)
+    behind_tip = float(np.sum(chain.length)) - np.concatenate([[0.0], np.cumsum(chain.length)])
+    shaft_ratio = config.damping_ratio
+    if config.shaft_damping_ratio is not None:
+        shaft_ratio = config.shaft_damping_ratio
     for i, length in enumerate(chain.length):
         if i == 0:
             pos = f"0 0 {-(config.wire_length_mm - config.start_depth_mm):.9g}"
@@ -202,7 +206,8 @@ def _wire_bodies(
         else:
             k = float(chain.joint_k[i - 1])
             arm = config.armature_factor * max(k, k_floor) * dt**2
-            damp = 2.0 * config.damping_ratio * math.sqrt(k * (arm + distal[i]))
+            ratio = config.damping_ratio if behind_tip[i] <= config.damping_tip_mm else shaft_ratio
+            damp = 2.0 * ratio * math.sqrt(k * (arm + distal[i]))
             half = 0.5 * float(chain.rest_angle[i - 1])
             quat = f"{math.cos(half):.12g} {math.sin(half):.12g} 0 0"
             lines.append(f'<body name="seg{i}" pos="0 0 {chain.length[i - 1]:.9g}" quat="{quat}">')

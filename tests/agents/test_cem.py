@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import functools
 import json
-import os
-import subprocess
 import sys
 
 import numpy as np
@@ -274,15 +272,6 @@ def test_agent_protocol():
 
 
 # ----------------------------------------------------------------------------- subprocess
-def _isolated(func: str, timeout: int = 600) -> dict:
-    from coronarybench.sim.mjx_xla import cpu_backend_env
-
-    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
-    proc = subprocess.run(
-        [sys.executable, __file__, func], env=env, capture_output=True, text=True, timeout=timeout
-    )
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def mjx_straight() -> dict:
@@ -322,12 +311,12 @@ def mjx_straight() -> dict:
 
 
 @pytest.mark.slow
-def test_cem_mpc_on_mjx_straight_vessel():
+def test_cem_mpc_on_mjx_straight_vessel(isolated):
     """Executing the best candidate: finite actions in [-1, 1]; the kept state is the env's own
     step of that action (the candidate ran under vmap: float32 rounding apart); the tip
     advances toward the target (measured 17.2 -> 7.4 mm remaining in 4 steps with the refit
     mean; at most 3.3 mm of insertion per step)."""
-    out = _isolated("mjx_straight")
+    out = isolated(__file__, "mjx_straight", timeout=600)
     assert out["gap"] <= 1e-4 * max(out["obs_scale"], 1.0), out
     a = np.asarray(out["actions"])
     assert a.shape == (4, 2) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)

@@ -79,3 +79,27 @@ def test_load_state_rejects_another_batch_and_a_bad_file(tmp_path):
     bad.write_text("not a zip")
     with pytest.raises(InputError, match="bad.npz"):
         stability.load_state(str(bad), _carry(2))
+
+
+def test_error_records_say_where_each_error_was(capsys):
+    chunk, batch = 3, 4
+    err = {k: np.zeros((chunk, batch), bool) for k in stability.ERROR_KINDS}
+    err["outside"][1, 2] = True
+    err["force"][1, 2] = True
+    err["force"][2, 0] = True
+    stats = {
+        "err": err,
+        "case": np.arange(chunk * batch).reshape(chunk, batch) % 5,
+        "target": np.ones((chunk, batch), int),
+        "depth": np.full((chunk, batch), 150),
+        "pen": np.full((chunk, batch), 0.1),
+    }
+    stats["pen"][1, 2] = 12.5
+    rec = stability.error_records(stats, first_step=40)
+    assert [(r["step"], r["env"], r["case"]) for r in rec] == [(41, 2, 1), (42, 0, 3)]
+    assert rec[0]["kinds"] == ["outside", "force"] and rec[0]["pen_mm"] == 12.5
+    assert rec[1]["kinds"] == ["force"] and rec[1]["episode_step"] == 150
+    stability.print_error_table(rec)
+    out = capsys.readouterr().out
+    assert "| 101-200 | 0 | 1 | 2 |" in out
+    assert "outside: cases (errors) 1 (1)" in out

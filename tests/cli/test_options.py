@@ -12,6 +12,7 @@ def test_set_values_are_typed():
     assert parse_value("3") == 3 and isinstance(parse_value("3"), int)
     assert parse_value("2.5e-3") == pytest.approx(2.5e-3)
     assert parse_value("True") is True and parse_value("false") is False
+    assert parse_value("None") is None
     assert parse_value("workhorse-sb") == "workhorse-sb"
     assert parse_overrides(("a=1", "b=x=y")) == {"a": 1, "b": "x=y"}
 

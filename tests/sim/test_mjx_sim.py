@@ -8,8 +8,6 @@ before the JAX backend starts; neither may leak into the other tests of the pyte
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 
 import numpy as np
@@ -28,22 +26,6 @@ EXACT_TOL_MM = 1e-3
 PARITY_TOL_MM = 1.0
 LOAD_RTOL = 2e-3  # per-segment control-step loads over the exact phase (see the parity test)
 PLACEMENT_TOL_MM = 1e-6  # one wire pose placed by both backends (see the parity test)
-
-
-def _isolated(func: str, x64: bool = False, timeout: int = 1200) -> dict:
-    """Run `func` of this file in a fresh interpreter (own JAX flags); its JSON output."""
-    from coronarybench.sim.mjx_xla import cpu_backend_env
-
-    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="1" if x64 else "0")
-    proc = subprocess.run(
-        [sys.executable, __file__, func],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 # ----------------------------------------------------------------------------- in-process
@@ -245,7 +227,7 @@ def parity(margin_mm: str = "0", tolerance: str = "1e-8", blend_mm: str = "") ->
 
 
 @pytest.mark.slow
-def test_parity_with_cpu_mujoco_float64():
+def test_parity_with_cpu_mujoco_float64(isolated):
     """MJX in float64 follows CPU MuJoCo on the same episode (default 39-segment model).
 
     Y bifurcation with cardiac + respiratory motion, J-tip roll 0.7 rad, 50 control steps of
@@ -275,7 +257,7 @@ def test_parity_with_cpu_mujoco_float64():
     1e-8 and 1e-10 alike, while the two placements of one wire pose agree to 5e-10 mm; the
     loads then differ by up to 1.16e-3, so they are held to LOAD_RTOL = 2e-3.
     """
-    out = _isolated("parity", x64=True)
+    out = isolated(__file__, "parity", x64=True, timeout=1200)
     div = np.asarray(out["divergence_mm"])
     print(
         f"parity: compile reset {out['reset_compile_s']:.0f} s, step {out['step_compile_s']:.0f}"

@@ -18,8 +18,6 @@ Warp stays within 1.3e-4 mm of float64: the drift is round-off, not a Warp error
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 
 import pytest
@@ -31,17 +29,6 @@ CASES = "shape:curved,ybif"
 STEPS = 5
 WIRE_TOL_MM = 1e-3
 LOAD_RTOL = 1e-3
-
-
-def _isolated(func: str, timeout: int = 1500) -> dict:
-    from coronarybench.sim.mjx_xla import cpu_backend_env
-
-    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
-    proc = subprocess.run(
-        [sys.executable, __file__, func], env=env, capture_output=True, text=True, timeout=timeout
-    )
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def test_warp_without_warp_lang_is_an_input_error(monkeypatch):
@@ -57,13 +44,14 @@ def test_warp_without_warp_lang_is_an_input_error(monkeypatch):
         MjxSim(scene, impl="cpp")
 
 
-def test_warp_matches_jax_float32():
+def test_warp_matches_jax_float32(isolated):
     pytest.importorskip("warp", reason="MJX's Warp implementation needs warp-lang")
     import numpy as np
 
-    out = _isolated("both_impls")
+    out = isolated(__file__, "both_impls", timeout=1500)
     assert out["pool"] == [2 * out["npair"], out["jax_rows"]]  # per world: as MJX-JAX sizes
     assert out["check_env"] == "ok"
+    assert out["cap_prints"] == 0  # iteration caps set their bit without a line per world
     for impl in ("jax", "warp"):
         assert all(out[impl]["finite"]) and not any(out[impl]["bad"]), impl
     wire = {k: np.asarray(out[k]["wire"]) for k in ("jax", "warp")}
@@ -111,6 +99,10 @@ def both_impls() -> dict:
         if impl == "warp":
             out["pool"] = [sim._impl.ncon, sim._impl.njmax]
             out["npair"] = int(sim.model.npair)
+            from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType as Over
+
+            caps = int(Over.ITERATIONS | Over.LS_ITERATIONS)
+            out["cap_prints"] = int(sim._impl.mx.opt._impl.warn_overflow) & caps
             check_env(env)
             out["check_env"] = "ok"
         else:

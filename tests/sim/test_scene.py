@@ -60,6 +60,30 @@ def test_joint_stiffness_in_model_is_ei_over_l(wire):
     np.testing.assert_allclose(ctrl[1], [-np.pi, np.pi])
 
 
+def _bend_damping(built) -> np.ndarray:
+    m = built.model()
+    ids = [
+        mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"bend{i}")
+        for i in range(1, built.chain.n_segments)
+    ]
+    return m.dof_damping[m.jnt_dofadr[ids]]
+
+
+def test_shaft_damping_ratio_leaves_the_tip_joints(wire):
+    base = _bend_damping(build_scene(None, wire))
+    cfg = SimConfig(shaft_damping_ratio=0.1, damping_tip_mm=20.0)
+    built = build_scene(None, wire, config=cfg)
+    edges = np.concatenate([[0.0], np.cumsum(built.chain.length)])
+    behind_tip = edges[-1] - edges[1:-1]  # joint i (bend{i}) sits at edges[i]
+    tip = behind_tip <= 20.0
+    assert tip.any() and (~tip).any()
+    got = _bend_damping(built)
+    np.testing.assert_allclose(got[tip], base[tip], rtol=1e-8)
+    np.testing.assert_allclose(got[~tip], 0.1 * base[~tip], rtol=1e-6)
+    with pytest.raises(InputError, match="damping ratios"):
+        SimConfig(shaft_damping_ratio=-1.0)
+
+
 def test_full_mode_export_loads(tmp_path, wire):
     tree = shapes.y_bifurcation(trunk_mm=20.0, branch_mm=30.0).resample(1.0)
     built = build_scene(tree, wire, MotionSpec(), SimConfig(wall_mode="full"))

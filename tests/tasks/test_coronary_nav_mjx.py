@@ -9,26 +9,13 @@ of the default model is tests/sim/test_mjx_sim.py's.
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
 import sys
 
 import numpy as np
 
 SHORT = {"sim_wire_length_mm": 25.0, "sim_segment_max_mm": 12.0}
 CASES = "shape:curved,ybif"
-
-
-def _isolated(func: str, timeout: int = 900) -> dict:
-    from coronarybench.sim.mjx_xla import cpu_backend_env
-
-    env = dict(os.environ, **cpu_backend_env(), JAX_ENABLE_X64="0")
-    proc = subprocess.run(
-        [sys.executable, __file__, func], env=env, capture_output=True, text=True, timeout=timeout
-    )
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def test_resample_from_tip_matches_numpy():
@@ -192,14 +179,14 @@ def vmapped() -> dict:
     }
 
 
-def test_matches_cpu_env():
+def test_matches_cpu_env(isolated):
     """Observation layout, remaining path and Eq. 3 terms as CoronaryNavEnv (float32 vs 64).
 
     4 steps in free motion / light contact: obs within 0.01 mm (measured 1e-5), reward terms
     within 1e-3 (measured 4e-7). A new bank of other cases reuses the compiled step. With the
     random J-tip roll, a seeded reset starts both backends from the same wire.
     """
-    out = _isolated("against_cpu")
+    out = isolated(__file__, "against_cpu", timeout=900)
     assert out["obs_size"][0] == out["obs_size"][1]
     assert max(out["obs"]) < 1e-2, out["obs"]
     assert max(out["rem"]) < 1e-2, out["rem"]
@@ -209,8 +196,8 @@ def test_matches_cpu_env():
     assert out["roll_moves_tip"] > 0.05  # the comparison sees the roll
 
 
-def test_jit_vmap_shapes_and_finiteness():
-    out = _isolated("vmapped")
+def test_jit_vmap_shapes_and_finiteness(isolated):
+    out = isolated(__file__, "vmapped", timeout=900)
     from coronarybench.tasks.config import default_config
 
     n = default_config().obs_size
