@@ -4,7 +4,7 @@
     .venv/bin/python benchmarks/roll_response.py --dataset shape:curved --cases 0
 
 Per case (static walls, no initial roll, target 0's episode): insert at full speed for
-`--insert` control steps, then roll at full speed (+pi rad/s) for `--steps` steps with the
+`--insert` control steps, then roll at `--speed` (1: full, +pi rad/s) for `--steps` steps with the
 insertion held. The tip's roll is the bend of the tip direction about the shaft (the chord
 6 mm back), summed step by step about the current shaft (no fixed frame). Ratio = tip roll /
 proximal roll: 1 is one-to-one, a negative ratio means the J-tip turned the other way.
@@ -64,25 +64,56 @@ def scale_twist_damping(factor: float) -> None:
     scene.Scene.model = patched
 
 
-def roll_response(env: CoronaryNavEnv, case: int, insert: int, steps: int) -> dict[str, float]:
-    """Proximal and tip roll (rad) over `steps` full-speed roll steps after `insert` pushes."""
+def static_env(dataset: str, split: str, settings: list[str]) -> CoronaryNavEnv:
+    """The CPU env with static walls and no initial roll, `--set` overrides on top."""
+    return CoronaryNavEnv(
+        dataset=dataset,
+        split=split,
+        **{"motion": "static", "random_initial_rotation": False} | parse_overrides(tuple(settings)),
+    )
+
+
+def roll_response(
+    env: CoronaryNavEnv,
+    case: int,
+    insert: int,
+    steps: int,
+    speed: float = 1.0,
+    settle: int = 0,
+    roll_damping: float = 1.0,
+) -> dict[str, float]:
+    """Proximal and tip roll (rad) over `steps` roll steps at `speed` (of full) after `insert`
+    pushes; `settled`: the tip's roll after `settle` more steps with no command (what a lag
+    gives back, where the wound-up shaft still turns the tip). `roll_damping` scales every ball
+    joint's damping after the insertion: the roll then starts from the same wire shape."""
     _, info = env.reset(seed=0, options={"case": case, "target": 0})
     sim = env._nav.sim  # noqa: SLF001 (a benchmark reads the simulator's hinge)
     adr = sim.model.jnt_qposadr[mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
     for _ in range(insert):
         info = env.step(np.array([1.0, 0.0]))[4]
     act = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_ACTUATOR, "rotate")
+    if roll_damping != 1.0:
+        m = sim.model
+        ball = np.flatnonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_BALL)
+        dofs = (m.jnt_dofadr[ball][:, None] + np.arange(3)).ravel()
+        kept = m.dof_damping.copy()  # the model may serve the next case's episode too
+        m.dof_damping[dofs] *= roll_damping
     q0, tip_roll, (_, prev) = float(sim.data.qpos[adr]), 0.0, shaft_and_bend(info)
-    torque = 0.0
-    for _ in range(steps):
-        info = env.step(np.array([0.0, 1.0]))[4]
-        torque += float(sim.data.actuator_force[act]) * NM_PER_MODEL_TORQUE / steps
+    torque, out = 0.0, {}
+    for i in range(steps + settle):
+        info = env.step(np.array([0.0, speed if i < steps else 0.0]))[4]
+        if i < steps:
+            torque += float(sim.data.actuator_force[act]) * NM_PER_MODEL_TORQUE / steps
         shaft, bend = shaft_and_bend(info)
         prev = prev - shaft * (prev @ shaft)
         tip_roll += float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
         prev = bend
-    proximal = float(sim.data.qpos[adr]) - q0
-    return {"proximal": proximal, "tip": tip_roll, "ratio": tip_roll / proximal, "torque": torque}
+        if i == steps - 1:
+            proximal = float(sim.data.qpos[adr]) - q0
+            out = {"proximal": proximal, "tip": tip_roll, "ratio": tip_roll / proximal}
+    if roll_damping != 1.0:
+        m.dof_damping[:] = kept
+    return {**out, "torque": torque, "settled": tip_roll}
 
 
 def main() -> None:
@@ -91,7 +122,10 @@ def main() -> None:
     ap.add_argument("--split", default="test")
     ap.add_argument("--cases", default="0,1,2", help="comma-separated case indices")
     ap.add_argument("--insert", type=int, default=15, help="full-speed insertion steps first")
-    ap.add_argument("--steps", type=int, default=20, help="full-speed roll steps")
+    ap.add_argument("--steps", type=int, default=20, help="roll steps")
+    ap.add_argument("--speed", type=float, default=1.0, help="roll command (1: +pi rad/s)")
+    ap.add_argument("--settle", type=int, default=0, help="steps with no command after the roll")
+    ap.add_argument("--roll-damping", type=float, default=1.0, help="bend damping x F, roll only")
     ap.add_argument("--set", dest="settings", action="append", default=[], help="task config")
     ap.add_argument("--joints", choices=["ball", "universal"], default="ball")
     ap.add_argument("--twist-damping", type=float, default=1.0, help="twist dof damping x F")
@@ -100,29 +134,28 @@ def main() -> None:
         use_universal_joints()
     if args.twist_damping != 1.0:
         scale_twist_damping(args.twist_damping)
-    env = CoronaryNavEnv(
-        dataset=args.dataset,
-        split=args.split,
-        **{
-            "motion": "static",
-            "random_initial_rotation": False,
-            **parse_overrides(tuple(args.settings)),
-        },
-    )
+    env = static_env(args.dataset, args.split, args.settings)
     print(
         f"Command: python benchmarks/roll_response.py --dataset {args.dataset} "
         f"--split {args.split} --cases {args.cases} --insert {args.insert} --steps {args.steps}"
         + "".join(f" --set {s}" for s in args.settings)
         + (" --joints universal" if args.joints == "universal" else "")
         + (f" --twist-damping {args.twist_damping:g}" if args.twist_damping != 1.0 else "")
+        + (f" --speed {args.speed:g}" if args.speed != 1.0 else "")
+        + (f" --settle {args.settle}" if args.settle else "")
+        + (f" --roll-damping {args.roll_damping:g}" if args.roll_damping != 1.0 else "")
     )
-    print("| case | proximal roll (rad) | tip roll (rad) | ratio | drive torque (N·m) |")
-    print("|---|---:|---:|---:|---:|")
+    settled = f" tip roll after {args.settle} still steps (rad) |" if args.settle else ""
+    print(f"| case | proximal roll (rad) | tip roll (rad) | ratio | drive torque (N·m) |{settled}")
+    print("|---|---:|---:|---:|---:|" + ("---:|" if args.settle else ""))
     for c in (int(x) for x in args.cases.split(",")):
-        r = roll_response(env, c, args.insert, args.steps)
+        r = roll_response(
+            env, c, args.insert, args.steps, args.speed, args.settle, args.roll_damping
+        )
         print(
             f"| {env.cases.names[c]} | {r['proximal']:+.2f} | {r['tip']:+.2f} "
-            f"| {r['ratio']:+.2f} | {r['torque']:.2e} |",
+            f"| {r['ratio']:+.2f} | {r['torque']:.2e} |"
+            + (f" {r['settled']:+.2f} |" if args.settle else ""),
             flush=True,
         )
 

@@ -51,3 +51,15 @@ def test_twist_damping_patch_scales_only_the_twist_dofs(mod):
     np.testing.assert_allclose(after.dof_damping[adr + 2], 0.1 * before.dof_damping[adr + 2])
     np.testing.assert_array_equal(after.dof_damping[adr], before.dof_damping[adr])
     np.testing.assert_array_equal(after.dof_damping[adr + 1], before.dof_damping[adr + 1])
+
+
+def test_roll_damping_acts_on_the_roll_alone_and_is_undone(mod):
+    env = _env()
+    damped = mod.roll_response(env, 0, insert=12, steps=6)
+    assert damped["settled"] == damped["tip"]  # no still steps: nothing more counted
+    before = env._nav.sim.model.dof_damping.copy()  # noqa: SLF001
+    light = mod.roll_response(env, 0, insert=12, steps=6, settle=2, roll_damping=0.02)
+    # the same inserted shape, rolled with less damping: more of the hub's roll reaches the tip
+    assert damped["ratio"] < light["ratio"]
+    assert np.isfinite(light["settled"])
+    np.testing.assert_array_equal(env._nav.sim.model.dof_damping, before)  # noqa: SLF001
