@@ -99,21 +99,23 @@ def roll_response(
         kept = m.dof_damping.copy()  # the model may serve the next case's episode too
         m.dof_damping[dofs] *= roll_damping
     q0, tip_roll, (_, prev) = float(sim.data.qpos[adr]), 0.0, shaft_and_bend(info)
-    torque, out = 0.0, {}
+    torque, out, jump = 0.0, {}, 0.0
     for i in range(steps + settle):
         info = env.step(np.array([0.0, speed if i < steps else 0.0]))[4]
         if i < steps:
             torque += float(sim.data.actuator_force[act]) * NM_PER_MODEL_TORQUE / steps
         shaft, bend = shaft_and_bend(info)
         prev = prev - shaft * (prev @ shaft)
-        tip_roll += float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
+        turned = float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
+        tip_roll += turned
+        jump = max(jump, abs(turned))
         prev = bend
         if i == steps - 1:
             proximal = float(sim.data.qpos[adr]) - q0
             out = {"proximal": proximal, "tip": tip_roll, "ratio": tip_roll / proximal}
     if roll_damping != 1.0:
         m.dof_damping[:] = kept
-    return {**out, "torque": torque, "settled": tip_roll}
+    return {**out, "torque": torque, "settled": tip_roll, "jump": jump}
 
 
 def main() -> None:
@@ -146,15 +148,18 @@ def main() -> None:
         + (f" --roll-damping {args.roll_damping:g}" if args.roll_damping != 1.0 else "")
     )
     settled = f" tip roll after {args.settle} still steps (rad) |" if args.settle else ""
-    print(f"| case | proximal roll (rad) | tip roll (rad) | ratio | drive torque (N·m) |{settled}")
-    print("|---|---:|---:|---:|---:|" + ("---:|" if args.settle else ""))
+    print(
+        "| case | proximal roll (rad) | tip roll (rad) | ratio | drive torque (N·m) | largest "
+        f"tip turn in one step (rad; full speed {np.pi / 7.5:.2f}) |{settled}"
+    )
+    print("|---|---:|---:|---:|---:|---:|" + ("---:|" if args.settle else ""))
     for c in (int(x) for x in args.cases.split(",")):
         r = roll_response(
             env, c, args.insert, args.steps, args.speed, args.settle, args.roll_damping
         )
         print(
             f"| {env.cases.names[c]} | {r['proximal']:+.2f} | {r['tip']:+.2f} "
-            f"| {r['ratio']:+.2f} | {r['torque']:.2e} |"
+            f"| {r['ratio']:+.2f} | {r['torque']:.2e} | {r['jump']:.2f} |"
             + (f" {r['settled']:+.2f} |" if args.settle else ""),
             flush=True,
         )

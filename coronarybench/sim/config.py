@@ -93,6 +93,11 @@ class SimConfig:
     # 0.01 at 117 mm in, test/8: benchmarks.md, session 25); the tip's own joints keep theirs.
     shaft_damping_ratio: float | None = None
     damping_tip_mm: float = 40.0
+    # Opt-in (CPU MuJoCo only, 0: off): a drag on each segment's velocity across its own axis,
+    # mass / lateral_drag_s per segment. Joint damping also resists wire that rolls in place or
+    # slides along a bent shape that stays put (both change joint angles); this drag does not.
+    # A what-if for a lower damping_ratio (benchmarks.md, session 26), explicit, so >> timestep.
+    lateral_drag_s: float = 0.0
     # Segment masses x mass_scale (0.12 g -> 350 g of wire). Joint armature alone leaves a
     # point 100 mm down the chain with I / L² ~ 0.02 g of effective mass: contact reactions
     # swung the shaft 2.7 mm across the catheter in one step (measured). Real mass scaling
@@ -202,6 +207,8 @@ class SimConfig:
             raise InputError("sim config", f"wall_velocity must be one of {WALL_VELOCITY_MODES}")
         if self.damping_ratio < 0 or (self.shaft_damping_ratio or 0.0) < 0:
             raise InputError("sim config", "damping ratios must be >= 0")
+        if self.lateral_drag_s and self.lateral_drag_s < 5 * self.timestep:
+            raise InputError("sim config", "lateral_drag_s must be 0 (off) or >= 5 timesteps")
         if self.mjx_line_search not in ("while", "scan"):
             raise InputError("sim config", "mjx_line_search must be 'while' or 'scan'")
         for field, name in (("solver", self.solver), ("mjx_solver", self.mjx_solver or "CG")):

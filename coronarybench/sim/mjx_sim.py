@@ -139,6 +139,8 @@ class MjxSim:
             raise InputError("MjxSim", "needs the local wall mode")
         if schedule not in ("episode", "control"):
             raise InputError("MjxSim", "schedule must be 'episode' or 'control'")
+        if scene.config.lateral_drag_s:
+            raise InputError("MjxSim", "sim lateral_drag_s is CPU MuJoCo only (a what-if)")
         if wall_every < 1:
             raise InputError("MjxSim", "wall_every must be >= 1")
         self.scene = scene

@@ -48,6 +48,10 @@ class CpuSim:
             for i in range(self.n_seg)
         ]
         self._seg_body = np.asarray(body)
+        self._drag = None  # SimConfig.lateral_drag_s: per-segment coefficient (g/s)
+        if self.config.lateral_drag_s > 0:
+            self._drag = self.model.body_mass[self._seg_body] / self.config.lateral_drag_s
+            self._drag_root = self.model.body_rootid[self._seg_body]
         self._seg_len = scene.chain.length
         self._mocap_of = lambda name: int(
             self.model.body_mocapid[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)]
@@ -114,10 +118,23 @@ class CpuSim:
         dt = self.model.opt.timestep
         for _ in range(self.config.substeps):
             self._place_walls(self.data.time + dt)
+            if self._drag is not None:
+                self._apply_lateral_drag()
             self._mj.mj_step(self.model, self.data)
             if after_substep is not None:
                 after_substep()
         self._mj.mj_kinematics(self.model, self.data)
+
+    def _apply_lateral_drag(self) -> None:
+        """xfrc_applied = -c v_lat at each segment's centre of mass (v_lat: its velocity across
+        the segment's axis; from the last step's cvel, a substep old)."""
+        d, b = self.data, self._seg_body
+        # cvel: [angular; linear] velocity at the subtree centre of mass of the body's root
+        w = d.cvel[b, :3]
+        v = d.cvel[b, 3:] + np.cross(w, d.xipos[b] - d.subtree_com[self._drag_root])
+        axis = d.xmat[b].reshape(-1, 3, 3)[:, :, 2]
+        lateral = v - axis * np.sum(axis * v, axis=1, keepdims=True)
+        d.xfrc_applied[b, :3] = -self._drag[:, None] * lateral
 
     # ----------------------------------------------------------------- wire geometry
     def segment_frames(self) -> tuple[np.ndarray, np.ndarray]:

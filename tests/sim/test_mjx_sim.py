@@ -29,6 +29,16 @@ PLACEMENT_TOL_MM = 1e-6  # one wire pose placed by both backends (see the parity
 
 
 # ----------------------------------------------------------------------------- in-process
+def test_cpu_only_lateral_drag_is_refused():
+    from coronarybench.errors import InputError
+    from coronarybench.sim import SimConfig, build_scene, load_guidewire
+    from coronarybench.sim.mjx_sim import MjxSim
+
+    scene = build_scene(None, load_guidewire("workhorse"), config=SimConfig(lateral_drag_s=0.05))
+    with pytest.raises(InputError, match="lateral_drag_s is CPU MuJoCo only"):
+        MjxSim(scene)
+
+
 def test_case_bank_matches_case_arrays():
     """Padded bank == Case: motion (MotionBasis), catheter and signed distance (float32)."""
     import jax.numpy as jnp

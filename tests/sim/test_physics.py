@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from coronarybench.errors import InputError
 from coronarybench.sim import CpuSim, MotionSpec, SimConfig, build_scene, load_guidewire
 from coronarybench.sim.walls import relative_wall_velocity
 from coronarybench.vessels import shapes
@@ -133,3 +134,40 @@ def test_random_actions_stay_inside_synthetic_tree(synthetic_random_run):
     through the wall point, 0.3-1.5 mm with pyramidal cones)."""
     worst = float(synthetic_random_run["penetration"].max())
     assert worst <= 0.2, f"wire {worst:.3f} mm outside the lumen"
+
+
+def test_lateral_drag_opposes_motion_across_the_wire_only():
+    """SimConfig.lateral_drag_s: F = -(m / tau) v_lat at each segment's centre of mass, with
+    v_lat from mj_objectVelocity (an independent path to the cvel it uses); none for sliding
+    along the wire."""
+    import mujoco
+
+    cfg = SimConfig(lateral_drag_s=0.05)
+    sim = CpuSim(build_scene(shapes.straight_tube(), load_guidewire("workhorse"), None, cfg))
+    m, d = sim.model, sim.data
+    seg = sim._seg_body  # noqa: SLF001
+    axis = d.xmat[seg].reshape(-1, 3, 3)[:, :, 2]
+    straight = np.abs(axis @ axis[0]) > 1.0 - 1e-9  # the shaft (not the J-tip's bend)
+    assert straight.sum() > 5
+    d.qvel[:] = 0.0
+    d.qvel[0] = 20.0  # insertion, mm/s: along the shaft
+    mujoco.mj_forward(m, d)
+    sim._apply_lateral_drag()  # noqa: SLF001
+    assert np.abs(d.xfrc_applied[seg[straight], :3]).max() < 1e-9 * m.body_mass[seg].max()
+    d.qvel[:] = 0.0
+    d.qvel[m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "bend3")]] = 0.5
+    mujoco.mj_forward(m, d)
+    sim._apply_lateral_drag()  # noqa: SLF001
+    vel = np.zeros(6)
+    expect = []
+    for b in seg:
+        # mjOBJ_BODY: the velocity at the body's centre of mass (xipos), world orientation
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, int(b), vel, 0)
+        v = vel[3:]
+        a = d.xmat[b].reshape(3, 3)[:, 2]
+        expect.append(-m.body_mass[b] / 0.05 * (v - a * (a @ v)))
+    expect = np.asarray(expect)
+    assert np.abs(expect).max() > 0.0  # segments beyond bend3 swing across the wire
+    np.testing.assert_allclose(d.xfrc_applied[seg, :3], expect, atol=1e-9 * np.abs(expect).max())
+    with pytest.raises(InputError, match="lateral_drag_s"):
+        SimConfig(lateral_drag_s=1e-4)
