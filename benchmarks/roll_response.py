@@ -85,7 +85,8 @@ def roll_response(
     """Proximal and tip roll (rad) over `steps` roll steps at `speed` (of full) after `insert`
     pushes; `settled`: the tip's roll after `settle` more steps with no command (what a lag
     gives back, where the wound-up shaft still turns the tip). `roll_damping` scales every ball
-    joint's damping after the insertion: the roll then starts from the same wire shape."""
+    joint's damping after the insertion: the roll then starts from the same wire shape.
+    `jump`: the tip's largest turn in one step (a whip shows as turns far above the command's)."""
     _, info = env.reset(seed=0, options={"case": case, "target": 0})
     sim = env._nav.sim  # noqa: SLF001 (a benchmark reads the simulator's hinge)
     adr = sim.model.jnt_qposadr[mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_JOINT, "rotate")]
@@ -150,7 +151,7 @@ def main() -> None:
     settled = f" tip roll after {args.settle} still steps (rad) |" if args.settle else ""
     print(
         "| case | proximal roll (rad) | tip roll (rad) | ratio | drive torque (N·m) | largest "
-        f"tip turn in one step (rad; full speed {np.pi / 7.5:.2f}) |{settled}"
+        f"tip turn in one step (rad; commanded {args.speed * np.pi / 7.5:.2f}) |{settled}"
     )
     print("|---|---:|---:|---:|---:|---:|" + ("---:|" if args.settle else ""))
     for c in (int(x) for x in args.cases.split(",")):
