@@ -7,8 +7,11 @@ For every (case, target) of the file: its failures out of its trials, and the sh
 into a narrower branch on the planned path from the ostium (agents/ostium.py's
 `take_off_turns`: the turn over 3 mm either side, the radius falling below `--max-ratio` of the
 parent's), with how far the
-target lies beyond it. Then the failure rate grouped by that turn (0: no narrower branch on the
-path). Reads only the vessel trees (no simulation), so it takes seconds.
+target lies beyond it, and its approach turn: the angle between the chord of the parent over
+the `--approach` mm before the junction (the line a pushed wire takes through a bend there)
+and the branch's first 3 mm. Then the failure rate grouped by the turn (0: no narrower branch
+on the path), by depth, and by the approach turn. Reads only the vessel trees (no
+simulation), so it takes seconds.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from collections import defaultdict
 import numpy as np
 
 from coronarybench.agents.ostium import take_off_turns
+from coronarybench.agents.polyline import point_at
 from coronarybench.datasets import load_tree
 from coronarybench.eval.results import load_results
 from coronarybench.tasks.cases import case_targets
@@ -26,20 +30,34 @@ from coronarybench.tasks.config import default_config
 from coronarybench.vessels.curves import arclength
 
 
-def sharpest_take_off(tree, node: int, max_ratio: float) -> tuple[float, ...]:
+def approach_turn(pts: np.ndarray, s_j: float, back_mm: float, span_mm: float = 3.0) -> float:
+    """Angle (deg) between the chord of the polyline `pts` over [s_j - back_mm, s_j] and its
+    direction over [s_j, s_j + span_mm]: how far a wire that comes in along the chord must
+    turn (a take-off 53 deg off the parent's local axis just after a bend away from the branch
+    is ~90 deg off the chord)."""
+    a = point_at(pts, s_j) - point_at(pts, max(s_j - back_mm, 0.0))
+    b = point_at(pts, s_j + span_mm) - point_at(pts, s_j)
+    cos = a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def sharpest_take_off(
+    tree, node: int, max_ratio: float, back_mm: float = 10.0
+) -> tuple[float, ...]:
     """(turn in degrees, mm from it to the target, its arclength from the inlet, the parent's
-    and the branch's radius 3 mm either side) of the sharpest take-off into a narrower branch
-    (agents/ostium.py's `take_off_turns`) on the path from the inlet to `node`; zeros if there
-    is none."""
+    and the branch's radius 3 mm either side, the approach turn in degrees over `back_mm`) of
+    the sharpest take-off into a narrower branch (agents/ostium.py's `take_off_turns`) on the
+    path from the inlet to `node`; zeros if there is none."""
     path = tree.path_to_inlet(int(node))
     pts = tree.points[path]
     found = take_off_turns(pts, tree.radii[path], min_turn_rad=0.0, max_ratio=max_ratio)
     if not found:
-        return 0.0, 0.0, 0.0, 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     s, r_in, turn = max(found, key=lambda x: x[2])
     sp = arclength(pts)
     r_out = float(np.interp(s + 3.0, sp, tree.radii[path]))  # take_off_turns' span
-    return float(np.degrees(turn)), float(sp[-1] - s), float(s), float(r_in), r_out
+    approach = approach_turn(pts, s, back_mm)
+    return float(np.degrees(turn)), float(sp[-1] - s), float(s), float(r_in), r_out, approach
 
 
 def print_bins(title: str, rows: list[tuple], col: int, bins: str) -> None:
@@ -62,6 +80,8 @@ def main() -> None:
     ap.add_argument("--bins", default="0,30,45,53,60,90", help="turn bins (deg) for the summary")
     ap.add_argument("--sharp", type=float, default=45.0, help="turn (deg) of the depth summary")
     ap.add_argument("--depth-bins", default="0,35,100,250", help="take-off arclength bins (mm)")
+    ap.add_argument("--approach", type=float, default=10.0, help="chord before the junction (mm)")
+    ap.add_argument("--approach-bins", default="0,60,75,90,180", help="approach turn bins (deg)")
     args = ap.parse_args()
     doc = load_results(args.results)
     cfg = default_config()
@@ -76,18 +96,22 @@ def main() -> None:
         nodes = case_targets(
             tree, case, cfg.n_targets, cfg.target_min_distance_mm, cfg.target_min_radius_mm
         )
-        turn, beyond, s_j, r_in, r_out = sharpest_take_off(tree, int(nodes[target]), args.max_ratio)
+        turn, beyond, s_j, r_in, r_out, appr = sharpest_take_off(
+            tree, int(nodes[target]), args.max_ratio, args.approach
+        )
         n_f, n = sum(fails[(case, target)]), len(fails[(case, target)])
-        rows.append((case, target, n_f, n, turn, s_j))
+        rows.append((case, target, n_f, n, turn, s_j, appr))
         print(f"{case:20s} target {target:2d}: {n_f}/{n} failed | sharpest narrow take-off "
               f"{turn:3.0f} deg, target {beyond:5.1f} mm beyond | at {s_j:5.1f} mm, "
-              f"r {r_in:.2f} -> {r_out:.2f} mm")  # fmt: skip
+              f"r {r_in:.2f} -> {r_out:.2f} mm | approach {appr:3.0f} deg")  # fmt: skip
     print_bins("sharpest narrow take-off (deg)", rows, 4, args.bins)
     # the sharp take-offs again, by how deep in the tree they lie (session 24: the deep ones
     # fail, also with static walls)
     sharp = [r for r in rows if r[4] >= args.sharp]
     title = f"take-off at (mm from the inlet), turns >= {args.sharp:g} deg"
     print_bins(title, sharp, 5, args.depth_bins)
+    title = f"approach turn (deg) over {args.approach:g} mm, turns >= {args.sharp:g} deg"
+    print_bins(title, sharp, 6, args.approach_bins)
 
 
 if __name__ == "__main__":

@@ -23,13 +23,17 @@ manoeuvre:
 whether the tip entered the branch (its projection on the planned path `--enter` mm past the
 take-off, on the path), the furthest arclength reached on the path, the least remaining path,
 the largest wall load. A take-off that no manoeuvre enters is a limit of the wire and walls,
-not of the controller.
+not of the controller. ``--random N``: also N random action sequences of `--horizon` steps
+(piecewise constant over 1-4 steps, insertion in [-0.6, 0.8], roll in [-1, 1]; seeded by
+`--random-seed`, run in `--workers` processes), a search wider than the hand-made manoeuvres;
+the best ones are printed with their actions.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import multiprocessing
 import sys
 
 import numpy as np
@@ -112,6 +116,49 @@ class BendCatch:
         return np.array([self.push, self._roll_to(info, b - a)], dtype=np.float32)
 
 
+def random_plans(n: int, horizon: int, seed: int) -> list[list[tuple[float, float]]]:
+    """`n` seeded random action sequences of `horizon` steps, piecewise constant over 1-4."""
+    rng = np.random.default_rng(seed)
+    plans = []
+    for _ in range(n):
+        seq: list[tuple[float, float]] = []
+        while len(seq) < horizon:
+            a = (float(rng.uniform(-0.6, 0.8)), float(rng.uniform(-1.0, 1.0)))
+            seq += [a] * int(rng.integers(1, 5))
+        plans.append(seq[:horizon])
+    return plans
+
+
+_POOL_STATE: tuple = ()  # (env, info, agent, s_j, enter_mm), inherited by forked workers
+
+
+def _run_plan(actions) -> tuple:
+    env, info, agent, s_j, enter_mm = _POOL_STATE
+    return run_manoeuvre(snapshot(env), info, actions, copy.deepcopy(agent), s_j, enter_mm)
+
+
+def run_random(env, info, agent, s_j: float, args: argparse.Namespace) -> int:
+    """Run `args.random` random sequences from the copied state; print the best; entries."""
+    global _POOL_STATE
+    plans = random_plans(args.random, args.horizon, args.random_seed)
+    _POOL_STATE = (env, info, agent, s_j, args.enter)
+    if args.workers > 1:
+        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+            results = pool.map(_run_plan, plans, chunksize=1)
+    else:
+        results = [_run_plan(p) for p in plans]
+    order = np.argsort([-r[1] for r in results])
+    n_in = sum(bool(r[0]) for r in results)
+    print(f"random search: {n_in} of {len(plans)} sequences of {args.horizon} steps entered")
+    print(f"{'rank':4s} {'entered':7s} {'s max':>6s} {'rem min':>8s} {'F max':>6s}  actions")
+    for rank, i in enumerate(order[: args.show], 1):
+        entered, s_max, rem_min, force = results[i]
+        acts = " ".join(f"{a:+.1f}/{r:+.1f}" for a, r in plans[i])
+        print(f"{rank:4d} {'yes' if entered else 'no':7s} {s_max:6.1f} {rem_min:8.1f} "
+              f"{force:6.2f}  {acts}")  # fmt: skip
+    return n_in
+
+
 def add_episode_args(ap: argparse.ArgumentParser) -> None:
     """The options that pick the episode and the take-off (shared with take_off_plot.py)."""
     ap.add_argument("--dataset", default="synthetic")
@@ -177,6 +224,12 @@ def main() -> None:
         help="closed-loop pull-backs (BendCatch), one per push speed given (default 0.08 0.15 "
         "0.25): 5 mm past, back at -0.15 with the bend on the branch side, push from the mouth",
     )
+    ap.add_argument("--random", type=int, default=0, help="also N random sequences")
+    ap.add_argument("--horizon", type=int, default=24, help="steps of a random sequence")
+    ap.add_argument("--random-seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=1, help="processes for --random")
+    ap.add_argument("--show", type=int, default=8, help="random sequences printed (best)")
+    ap.add_argument("--only-random", action="store_true", help="with --random: nothing else")
     args = ap.parse_args()
 
     env, agent, info, s_j, r_parent, step = drive_to_take_off(args)
@@ -221,7 +274,10 @@ def main() -> None:
             plans.append((label, [None] * 60))
         if args.only_catch:
             plans = [p for p in plans if p[0] in catches]
-    print(f"{'manoeuvre':28s} entered  s max  rem min  F max (N)")
+    if args.random and args.only_random:
+        plans = []
+    if plans:
+        print(f"{'manoeuvre':28s} entered  s max  rem min  F max (N)")
     n_in = 0
     for label, actions in plans:
         probe_agent = catches.get(label) or copy.deepcopy(agent)
@@ -234,7 +290,10 @@ def main() -> None:
             label += f" (mouth: {f'step {at}' if at else 'no'})"
         print(f"{label:28s} {'yes' if entered else 'no':7s} {s_max:6.1f} {rem_min:8.1f} "
               f"{force:9.2f}")  # fmt: skip
-    print(f"{n_in} of {len(plans)} manoeuvres entered the branch")
+    if plans:
+        print(f"{n_in} of {len(plans)} manoeuvres entered the branch")
+    if args.random:
+        run_random(env, info, agent, s_j, args)
 
 
 if __name__ == "__main__":

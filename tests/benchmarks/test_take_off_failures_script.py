@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "take_off_failures.py"
@@ -30,3 +32,27 @@ def test_failures_are_grouped_by_take_off(tmp_path):
     # the take-off lies 48.8 mm from the inlet: both pairs in the middle depth bin
     assert "at  48.8 mm, r 1.70 -> 0.88 mm" in out
     assert "| 35-100 | 2 | 4 | 2 (50 %) |" in out and "| 100-250 | 0 | 0 | 0 (0 %) |" in out
+    # the parent bends away from the branch over the 10 mm before: the chord a pushed wire
+    # takes meets the branch at 74.6 deg, more than the 53 deg of the local turn
+    assert "r 1.70 -> 0.88 mm | approach  75 deg" in out  # 74.6, printed 75
+    assert "| 60-75 | 2 | 4 | 2 (50 %) |" in out and "| 75-90 | 0 | 0 | 0 (0 %) |" in out
+
+
+def test_approach_turn_of_a_straight_and_a_bent_polyline():
+    sys.path.insert(0, str(SCRIPT.parent))
+    from take_off_failures import approach_turn
+
+    # straight in along x, then 60 deg up at s = 10: the chord is the parent's own axis
+    s = np.linspace(0.0, 10.0, 21)
+    up = np.array([np.cos(np.pi / 3), np.sin(np.pi / 3), 0.0])
+    pts = np.vstack([np.c_[s, 0 * s, 0 * s], [10.0, 0.0, 0.0] + np.outer(s[1:11], up)])
+    assert abs(approach_turn(pts, 10.0, 10.0) - 60.0) < 1e-6
+    # the parent arcs 30 deg toward the branch's side over its last 10 mm (the branch on the
+    # inner side of the bend): the chord is 15 deg behind the end's tangent, so a 60 deg
+    # take-off is 75 deg off the chord
+    r = 10.0 / (np.pi / 6)
+    th = np.linspace(0.0, np.pi / 6, 41)
+    arc = np.c_[r * np.sin(th), r * (1.0 - np.cos(th)), 0 * th]
+    branch_dir = np.array([0.0, 1.0, 0.0])  # the end's tangent (30 deg) turned 60 deg more
+    pts = np.vstack([arc, arc[-1] + np.outer(np.linspace(0.5, 5.0, 10), branch_dir)])
+    assert abs(approach_turn(pts, 10.0, 10.0) - 75.0) < 0.2
