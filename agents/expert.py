@@ -101,6 +101,7 @@ class ExpertAgent:
         response_min_rad: float = 1.0,
         response_flip: float = 0.2,
         ostium: bool | dict[str, float] = False,
+        retry_random: bool = False,
     ) -> None:
         self.lookahead_mm = lookahead_mm
         self.off_path_mm = off_path_mm
@@ -124,6 +125,9 @@ class ExpertAgent:
         self.response_window = response_window
         self.response_min_rad = response_min_rad
         self.response_flip = response_flip
+        # Opt-in: random retry offsets lost 4 and won none of 76 episodes against the fixed
+        # schedule (benchmarks.md, session 27): a large offset spoils easy targets.
+        self.retry_random = retry_random
         # Side-branch entry (agents/ostium.py); a dict sets its fields. Off by default: it
         # needs the side-branch tip shape (guidewire workhorse-sb: 74 % vs 69 % on the 120
         # issue-6 episodes), which is not the task's wire yet (benchmarks.md, session 11).
@@ -132,6 +136,7 @@ class ExpertAgent:
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)  # retry offsets with `retry_random`
         self._phase = "adv"  # adv | back (retract) | align (roll in place) | slow (re-approach)
         self._phase_steps = 0
         self._back_to = 0.0  # retract until the tip's arclength is below this
@@ -244,11 +249,15 @@ class ExpertAgent:
 
     def _fail(self, s: float) -> None:
         """A failed try: pull back `pull_mm` along the path, then roll in place, then re-approach
-        slowly with the next roll offset (0, +a, -a, +2a, -2a, then round again)."""
+        slowly with the next roll offset (+a, -a, +2a, -2a, then round again; with
+        `retry_random` one drawn uniformly from [-pi, pi))."""
         self._phase, self._phase_steps = "back", 0
         self._back_to = s - self.pull_mm
         self._retry_s = max(s, self._retry_s) if self._retries else s
         self._retries += 1
+        if self.retry_random:  # any roll offset, seeded by the episode: tries decorrelate
+            self._bias = float(self._rng.uniform(-np.pi, np.pi))
+            return
         k = ((self._retries + 1) // 2 - 1) % 2 + 1
         self._bias = self.retry_roll * k * (1 if self._retries % 2 else -1)
 

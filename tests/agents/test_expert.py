@@ -139,3 +139,26 @@ def test_expert_adapts_to_a_reversed_roll_response():
     assert min(_steer(make_agent("expert"), 1.0)) < 0.2
     assert min(_steer(make_agent("expert"), -1.0)) < 0.2
     assert min(_steer(make_agent("expert", response_flip=np.inf), -1.0)) > 1.5
+
+
+def test_expert_random_retry_offsets_are_seeded_and_spread():
+    """With `retry_random` each failed try draws its roll offset from the episode's seed: the
+    same seed repeats them, offsets cover the circle, not only +-a and +-2a."""
+
+    def offsets(seed: int) -> list[float]:
+        agent = make_agent("expert", retry_random=True)
+        agent.reset(seed)
+        out = []
+        for _ in range(12):
+            agent._fail(5.0)
+            out.append(agent._bias)
+        return out
+
+    a = offsets(3)
+    assert a == offsets(3) and a != offsets(4)
+    assert all(-np.pi <= b < np.pi for b in a) and max(np.abs(a)) > 1.2 + 0.5
+    fixed = make_agent("expert")
+    fixed.reset(3)
+    for _ in range(4):
+        fixed._fail(5.0)
+    assert fixed._bias == pytest.approx(-1.2)
