@@ -8,6 +8,7 @@ The env and the agent come in as arguments (duck-typed: a gymnasium CoronaryNav 
 from __future__ import annotations
 
 import os
+import threading
 import time
 import zlib
 from collections.abc import Callable, Collection, Iterator, Sequence
@@ -109,7 +110,23 @@ def _episode(env, agent, protocol, case_names, c: int, k: int, trial: int):
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(make_env: Callable[[], Any], make_agent: Callable[[], Any]) -> None:
+def _exit_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    """Exit this process once `parent_pid` is no longer its parent (a killed run's workers
+    would otherwise go on with their jobs, each a (case, target) of up to 10 episodes)."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def _worker_init(
+    make_env: Callable[[], Any], make_agent: Callable[[], Any], parent_pid: int | None = None
+) -> None:
+    if parent_pid is not None:
+        _exit_with_parent(parent_pid)
     _WORKER["env"], _WORKER["agent"] = make_env(), make_agent()
 
 
@@ -170,7 +187,10 @@ def evaluate_parallel(
     with (
         _children_environ(JAX_PLATFORMS="cpu"),
         ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=_worker_init, initargs=(make_env, make_agent)
+            workers,
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(make_env, make_agent, os.getpid()),
         ) as pool,
     ):
         futures = {pool.submit(_worker_run, job): job[2] for job in jobs}
