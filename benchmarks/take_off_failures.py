@@ -11,19 +11,22 @@ target lies beyond it, and its approach turn: the angle between the chord of the
 the `--approach` mm before the junction (the line a pushed wire takes through a bend there)
 and the branch's first 3 mm. Then the failure rate grouped by the turn (0: no narrower branch
 on the path), by depth, and by the approach turn. Reads only the vessel trees (no
-simulation), so it takes seconds.
+simulation), so it takes seconds. A run's journal (`coronarybench run`'s OUT/NAME.partial.jsonl)
+gives its finished episodes.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
 from coronarybench.agents.ostium import take_off_turns
 from coronarybench.agents.polyline import point_at
 from coronarybench.datasets import load_tree
+from coronarybench.eval.journal import read_journal
 from coronarybench.eval.results import load_results
 from coronarybench.tasks.cases import case_targets
 from coronarybench.tasks.config import default_config
@@ -75,7 +78,7 @@ def print_bins(title: str, rows: list[tuple], col: int, bins: str) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("results", help="a results JSON file")
+    ap.add_argument("results", help="a results JSON file, or a run's journal (.jsonl)")
     ap.add_argument("--max-ratio", type=float, default=0.75, help="child / parent radius below")
     ap.add_argument("--bins", default="0,30,45,53,60,90", help="turn bins (deg) for the summary")
     ap.add_argument("--sharp", type=float, default=45.0, help="turn (deg) of the depth summary")
@@ -83,10 +86,13 @@ def main() -> None:
     ap.add_argument("--approach", type=float, default=10.0, help="chord before the junction (mm)")
     ap.add_argument("--approach-bins", default="0,60,75,90,180", help="approach turn bins (deg)")
     args = ap.parse_args()
-    doc = load_results(args.results)
+    if args.results.endswith(".jsonl"):  # a run cut short: its finished episodes
+        episodes = [ep for ep, _ in read_journal(Path(args.results))[1].values()]
+    else:
+        episodes = load_results(args.results)["episodes"]
     cfg = default_config()
     fails: dict[tuple[str, int], list[bool]] = defaultdict(list)
-    for e in doc["episodes"]:
+    for e in episodes:
         fails[(e.case, e.target)].append(not e.success)
     rows, trees = [], {}
     for case, target in sorted(fails, key=lambda k: (int(k[0].rsplit("/", 1)[-1]), k[1])):

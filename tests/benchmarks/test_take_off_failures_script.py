@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coronarybench.eval.journal import Journal
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "take_off_failures.py"
@@ -56,3 +57,19 @@ def test_approach_turn_of_a_straight_and_a_bent_polyline():
     branch_dir = np.array([0.0, 1.0, 0.0])  # the end's tangent (30 deg) turned 60 deg more
     pts = np.vstack([arc, arc[-1] + np.outer(np.linspace(0.5, 5.0, 10), branch_dir)])
     assert abs(approach_turn(pts, 10.0, 10.0) - 75.0) < 0.2
+
+
+def test_a_runs_journal_is_read_like_a_results_file(tmp_path):
+    # a run cut short leaves OUT/NAME.partial.jsonl: its finished episodes are grouped the same
+    path = tmp_path / "expert_synthetic_test_s0.partial.jsonl"
+    journal = Journal(path, {"agent": "expert"}, resume=False)
+    for t in range(2):
+        journal.add(Episode("synthetic:test/16", 0, t, t == 1, 0.0, 30, 4.0, 0.1, False, 0.0), {})
+    journal.close(delete=False)
+    with path.open("a", encoding="utf-8") as f:
+        f.write('{"episode": {"case": "synthetic:test/16"')  # a line cut off by the kill
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), str(path)], capture_output=True, text=True, check=True
+    ).stdout
+    assert "synthetic:test/16    target  0: 1/2 failed" in out
+    assert "| 53-60 | 1 | 2 | 1 (50 %) |" in out
