@@ -15,7 +15,9 @@
 #                                           # batch's state and totals, mjx_stability.py's
 #                                           # --load-state / --save-state,
 #                                           # STAB_IMPL=warp: the count on MJX's Warp
-#                                           # implementation, needs warp-lang)
+#                                           # implementation, needs warp-lang,
+#                                           # STAB_ERRORS=FILE: the erroring envs' states
+#                                           # for benchmarks/mjx_replay.py, --save-errors)
 #   AGENT=sac bash benchmarks/gpu_session.sh agents   # issue 6: one of sac|td3|cem-mpc, trained
 #                                                     # on MJX (learned ones) and evaluated
 #                                                     # (WALL, NUM_ENVS, EVAL_L, ...: below)
@@ -115,7 +117,8 @@ sim)
   step ${STAB_T:-440} $PY benchmarks/mjx_stability.py --batch ${STAB_B:-4096} \
     --chunk ${STAB_C:-10} --schedule control --total 1e6 --max-wall ${STAB_S:-240} --seed ${STAB_SEED:-0} \
     "${SETS[@]}" ${STAB_LOAD:+--load-state "$STAB_LOAD"} ${STAB_SAVE:+--save-state "$STAB_SAVE"} \
-    ${STAB_IMPL:+--impl "$STAB_IMPL"} --json "$OUT/stability.json"
+    ${STAB_IMPL:+--impl "$STAB_IMPL"} ${STAB_ERRORS:+--save-errors "$STAB_ERRORS"} \
+    --json "$OUT/stability.json"
   [ -z "${NO16K:-}" ] && step 110 $TP --batch 16384
   [ -n "${ROWS:-}" ] && { step 60 $TP --batch 1024; step 60 $TP --batch 256; }
   ;;

@@ -6,6 +6,7 @@
     python benchmarks/mjx_stability.py --batch 512 --max-wall 400 --save-state a.npz
     python benchmarks/mjx_stability.py --batch 512 --max-wall 400 --load-state a.npz \
         --save-state b.npz                                      # the same count, going on
+    python benchmarks/mjx_stability.py --impl warp --save-errors e.npz   # then mjx_replay.py
 
 The functional CoronaryNav (tasks/coronary_nav_mjx.py) with the training wrappers: every
 episode draws a fresh (case, target, J-tip roll) and ends on success, a simulation error or
@@ -31,18 +32,16 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, also when imported
 # mjx.Data fields saved with --save-state: MuJoCo's integration state (mj_getState's
 # mjSTATE_INTEGRATION). Everything else in mjx.Data (constraint rows,
 # mass matrix, contacts: 90 % of its size) is an output of the next mjx.step.
-STATE_FIELDS = (
-    "time qpos qvel act ctrl qacc_warmstart mocap_pos mocap_quat xfrc_applied qfrc_applied"
-).split()
-_DATA = ".data.sim.data."
+from stability_snapshots import STATE_FIELDS, Snapshots, fill  # noqa: E402
+from stability_snapshots import kept as _kept  # noqa: E402
 
-
-def _kept(name: str) -> bool:
-    return _DATA not in name or name.split(_DATA, 1)[1] in STATE_FIELDS
+__all__ = ["STATE_FIELDS", "error_records", "load_state", "save_state"]
 
 
 def _narrow(x):
@@ -121,7 +120,6 @@ def print_error_table(errors: list[dict]) -> None:
 
 def load_state(path: str, template):
     """(carry, record): `template` (a fresh carry) with the leaves saved in `path`."""
-    import jax
     import numpy as np
 
     from coronarybench.errors import InputError
@@ -133,28 +131,7 @@ def load_state(path: str, template):
     with f:
         saved = {k: f[k] for k in f.files}
     record = json.loads(str(saved.pop("__record__")))
-    leaves, tree = jax.tree_util.tree_flatten_with_path(template)
-    out = []
-    for k, x in leaves:
-        name = jax.tree_util.keystr(k)
-        if name not in saved:
-            if _kept(name):
-                raise InputError(path, f"no {name} (saved by another version?)")
-            out.append(x)
-            continue
-        v = saved.pop(name)
-        if v.dtype.kind in "iu" and x.dtype.kind in "iu":
-            v = v.astype(x.dtype)  # saved narrowed (_narrow): the values fit, so exact
-        if v.shape != x.shape or v.dtype != x.dtype:
-            raise InputError(
-                path,
-                f"{name} is {v.dtype}{list(v.shape)}, this run needs "
-                f"{x.dtype}{list(x.shape)} (another --batch or model?)",
-            )
-        out.append(jax.numpy.asarray(v))
-    if saved:
-        raise InputError(path, f"leaves this run does not have: {sorted(saved)[:3]}")
-    return jax.tree_util.tree_unflatten(tree, out), record
+    return fill(template, saved, path), record
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -183,6 +160,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--save-state", metavar="FILE", help="the batch's state and totals, at the end")
     p.add_argument("--load-state", metavar="FILE", help="go on from a --save-state file")
+    p.add_argument(
+        "--save-errors",
+        metavar="FILE",
+        help="the pre-chunk states and actions of the envs with an error, for mjx_replay.py",
+    )
+    p.add_argument("--error-kinds", default="outside,nonfinite", help="kinds --save-errors keeps")
+    p.add_argument("--max-snapshots", type=int, default=64, help="envs --save-errors keeps")
     args = p.parse_args(argv)
 
     from coronarybench.sim.mjx_xla import cpu_backend_env
@@ -235,6 +219,7 @@ def main(argv: list[str] | None = None) -> None:
         counts["episodes"] = jnp.sum(state.done)
         err = {kind: m[f"error/{kind}"] > 0 for kind in ERROR_KINDS}
         stats = {"max_pen": jnp.nanmax(pen), "counts": counts, "err": err, "pen": pen, **where}
+        stats["action"] = a
         return (state, a, key, k + 1), stats
 
     key = jax.random.PRNGKey(args.seed)
@@ -272,21 +257,29 @@ def main(argv: list[str] | None = None) -> None:
     errors: list[dict] = []
     per_env = prior["steps"] // args.batch  # control steps per env counted before this process
 
-    def count(stats) -> None:  # every chunk counts, the untimed warm-up ones too
+    kinds = tuple(k for k in args.error_kinds.split(",") if k)
+    if any(k not in ERROR_KINDS for k in kinds):
+        sys.exit(f"error: --error-kinds: {args.error_kinds!r}, kinds are {','.join(ERROR_KINDS)}")
+    snaps = Snapshots(kinds, args.max_snapshots)
+
+    def count(stats, before) -> None:  # every chunk counts, the untimed warm-up ones too
         nonlocal max_pen, per_env
         c = jax.device_get(stats)
         for k in totals:
             totals[k] += int(np.sum(c["counts"][k]))
         max_pen = max(max_pen, float(np.nanmax(c["max_pen"])))
         errors.extend(error_records(c, per_env))
+        if args.save_errors:
+            snaps.add(before[0], c, per_env)
         per_env += args.chunk
 
     warm_s = []  # two untimed chunks (first-run allocation, autotuned kernels)
     for _ in range(2):
         t0 = time.perf_counter()
+        before = carry
         carry, stats = jax.block_until_ready(run(carry))
         warm_s.append(time.perf_counter() - t0)
-        count(stats)
+        count(stats, before)
     print(
         f"first chunk {warm_s[0]:.1f} s, second chunk {warm_s[1]:.1f} s "
         f"({traces[0]} trace(s) of the chunk)",
@@ -299,8 +292,9 @@ def main(argv: list[str] | None = None) -> None:
         if time.perf_counter() - t0 > args.max_wall:
             print(f"  --max-wall {args.max_wall:g} s reached", file=sys.stderr, flush=True)
             break
+        before = carry
         carry, stats = run(carry)
-        count(stats)
+        count(stats, before)
         ran += 1
         if (i + 1) % 10 == 0 or i < 3:  # early rows too: a cut-off run still reports
             done = (i + 3) * args.batch * args.chunk
@@ -325,6 +319,16 @@ def main(argv: list[str] | None = None) -> None:
         "calls": [*prior["calls"], call],
         "errors": [*prior.get("errors", []), *errors][:MAX_RECORDS],
     }
+    if args.save_errors:
+        setup = {"split": args.split, "cases": args.cases, "settings": args.settings}
+        setup.update(schedule=args.schedule, impl=args.impl, chunk=args.chunk, batch=args.batch)
+        size = snaps.save(args.save_errors, {**setup, "versions": v})
+        print(
+            f"saved {len(snaps.meta)} error snapshot(s) to {args.save_errors} "
+            f"({size / 2**20:.1f} MiB)",
+            file=sys.stderr,
+            flush=True,
+        )
     if args.save_state:
         size = save_state(args.save_state, carry, run_total)
         print(f"saved {args.save_state} ({size / 2**20:.1f} MiB)", file=sys.stderr, flush=True)

@@ -8,9 +8,10 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from flax import struct
 
 from coronarybench.errors import InputError
+
+from .conftest import fake_state
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "mjx_stability.py"
 spec = importlib.util.spec_from_file_location("mjx_stability", SCRIPT)
@@ -18,35 +19,9 @@ stability = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(stability)
 
 
-@struct.dataclass
-class _Data:  # stands in for mjx.Data: one state field, one derived one
-    qpos: jnp.ndarray
-    efc_J: jnp.ndarray  # noqa: N815 (MJX's name)
-
-
-@struct.dataclass
-class _Sim:
-    data: _Data
-    cand: jnp.ndarray
-
-
-@struct.dataclass
-class _Nav:
-    sim: _Sim
-
-
-@struct.dataclass
-class _State:
-    data: _Nav
-    obs: jnp.ndarray
-
-
 def _carry(seed: int, n: int = 3):
-    r = np.random.default_rng(seed)
-    data = _Data(jnp.asarray(r.normal(size=(n, 5)), jnp.float32), jnp.full((n, 4, 5), seed, float))
-    sim = _Sim(data, jnp.asarray(r.integers(0, 900, (n, 8)), jnp.int32))
-    state = _State(_Nav(sim), jnp.asarray(r.normal(size=(n, 2)), jnp.float32))
-    return state, jnp.int32(seed), jnp.asarray(r.integers(0, 100, (n, 2)), jnp.uint32)
+    key = np.random.default_rng(seed + 100).integers(0, 100, (n, 2))
+    return fake_state(seed, n), jnp.int32(seed), jnp.asarray(key, jnp.uint32)
 
 
 def test_state_round_trip_keeps_state_fields_and_drops_derived_ones(tmp_path):
