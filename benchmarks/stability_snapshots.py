@@ -37,7 +37,7 @@ def env_leaves(state: Any, envs: np.ndarray) -> dict[str, np.ndarray]:
     for k, x in jax.tree_util.tree_flatten_with_path(state)[0]:
         name = jax.tree_util.keystr(k)
         if kept(name):
-            out[name] = np.asarray(x)[envs]
+            out[name] = np.asarray(x[envs])  # indexed where it lives: a few rows come over
     return out
 
 
