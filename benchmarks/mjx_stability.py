@@ -35,9 +35,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, also when imported
-# mjx.Data fields saved with --save-state: MuJoCo's integration state (mj_getState's
-# mjSTATE_INTEGRATION). Everything else in mjx.Data (constraint rows,
-# mass matrix, contacts: 90 % of its size) is an output of the next mjx.step.
+# --save-state keeps stability_snapshots.STATE_FIELDS of mjx.Data (see there)
 from stability_snapshots import STATE_FIELDS, Snapshots, fill  # noqa: E402
 from stability_snapshots import kept as _kept  # noqa: E402
 
@@ -219,7 +217,8 @@ def main(argv: list[str] | None = None) -> None:
         counts["episodes"] = jnp.sum(state.done)
         err = {kind: m[f"error/{kind}"] > 0 for kind in ERROR_KINDS}
         stats = {"max_pen": jnp.nanmax(pen), "counts": counts, "err": err, "pen": pen, **where}
-        stats["action"] = a
+        if args.save_errors:  # only then: the chunk's actions come over to the host
+            stats["action"] = a
         return (state, a, key, k + 1), stats
 
     key = jax.random.PRNGKey(args.seed)
@@ -276,7 +275,7 @@ def main(argv: list[str] | None = None) -> None:
     warm_s = []  # two untimed chunks (first-run allocation, autotuned kernels)
     for _ in range(2):
         t0 = time.perf_counter()
-        before = carry
+        before = carry if args.save_errors else None  # keeps a second carry alive
         carry, stats = jax.block_until_ready(run(carry))
         warm_s.append(time.perf_counter() - t0)
         count(stats, before)
@@ -292,7 +291,7 @@ def main(argv: list[str] | None = None) -> None:
         if time.perf_counter() - t0 > args.max_wall:
             print(f"  --max-wall {args.max_wall:g} s reached", file=sys.stderr, flush=True)
             break
-        before = carry
+        before = carry if args.save_errors else None
         carry, stats = run(carry)
         count(stats, before)
         ran += 1

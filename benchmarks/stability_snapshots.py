@@ -6,8 +6,9 @@ which the error came and the chunk's actions for it. `benchmarks/mjx_replay.py F
 chunks again, on another MJX implementation or in float64, so that an error seen on the GPU
 (MJWarp, float32) can be told apart from the model's own behaviour.
 
-Only MuJoCo's integration state of `mjx.Data` is kept (mjx_stability.STATE_FIELDS); the rest of
-the env state (wall pieces, candidates, task info, the auto-reset key) whole.
+Only MuJoCo's integration state of `mjx.Data` is kept (`STATE_FIELDS`); the rest of the env
+state (wall pieces, candidates, task info, the auto-reset key) whole. mjx_stability.py's
+--save-state keeps the same leaves of the whole batch.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from typing import Any
 import numpy as np
 
 DATA = ".data.sim.data."
+# MuJoCo's integration state (mj_getState's mjSTATE_INTEGRATION). Everything else in mjx.Data
+# (constraint rows, mass matrix, contacts: 90 % of its size) is an output of the next mjx.step.
 STATE_FIELDS = (
     "time qpos qvel act ctrl qacc_warmstart mocap_pos mocap_quat xfrc_applied qfrc_applied"
 ).split()

@@ -85,6 +85,7 @@ def main() -> None:
     ap.add_argument("--depth-bins", default="0,35,100,250", help="take-off arclength bins (mm)")
     ap.add_argument("--approach", type=float, default=10.0, help="chord before the junction (mm)")
     ap.add_argument("--approach-bins", default="0,60,75,90,180", help="approach turn bins (deg)")
+    ap.add_argument("--length-bins", default="0,50,100,150,250", help="path length bins (mm)")
     args = ap.parse_args()
     if args.results.endswith(".jsonl"):  # a run cut short: its finished episodes
         episodes = [ep for ep, _ in read_journal(Path(args.results))[1].values()]
@@ -106,7 +107,8 @@ def main() -> None:
             tree, int(nodes[target]), args.max_ratio, args.approach
         )
         n_f, n = sum(fails[(case, target)]), len(fails[(case, target)])
-        rows.append((case, target, n_f, n, turn, s_j, appr))
+        length = float(arclength(tree.points[tree.path_to_inlet(int(nodes[target]))])[-1])
+        rows.append((case, target, n_f, n, turn, s_j, appr, length))
         print(f"{case:20s} target {target:2d}: {n_f}/{n} failed | sharpest narrow take-off "
               f"{turn:3.0f} deg, target {beyond:5.1f} mm beyond | at {s_j:5.1f} mm, "
               f"r {r_in:.2f} -> {r_out:.2f} mm | approach {appr:3.0f} deg")  # fmt: skip
@@ -118,6 +120,7 @@ def main() -> None:
     print_bins(title, sharp, 5, args.depth_bins)
     title = f"approach turn (deg) over {args.approach:g} mm, turns >= {args.sharp:g} deg"
     print_bins(title, sharp, 6, args.approach_bins)
+    print_bins("path length from the inlet (mm), every pair", rows, 7, args.length_bins)
 
 
 if __name__ == "__main__":

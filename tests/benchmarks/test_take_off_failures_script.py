@@ -37,6 +37,8 @@ def test_failures_are_grouped_by_take_off(tmp_path):
     # takes meets the branch at 74.6 deg, more than the 53 deg of the local turn
     assert "r 1.70 -> 0.88 mm | approach  75 deg" in out  # 74.6, printed 75
     assert "| 60-75 | 2 | 4 | 2 (50 %) |" in out and "| 75-90 | 0 | 0 | 0 (0 %) |" in out
+    # both targets lie beyond the take-off at 48.8 mm, within 100 mm of the inlet
+    assert "| 50-100 | 2 | 4 | 2 (50 %) |" in out.split("path length")[1]
 
 
 def test_approach_turn_of_a_straight_and_a_bent_polyline():
