@@ -151,6 +151,7 @@ def bench_mjx(
 
     from coronarybench.sim import MotionSpec, build_scene, load_guidewire, make_case
     from coronarybench.sim.mjx_sim import MjxSim, case_bank
+    from coronarybench.sim.mjx_xla import cache_events
 
     trees = trees_of(spec)
     scene = build_scene(None, load_guidewire("workhorse"), MotionSpec(), config)
@@ -166,7 +167,8 @@ def bench_mjx(
     reset_s = time.perf_counter() - t0
     first = jnp.broadcast_to(jnp.asarray(actions[0], sim.dtype), (batch, 2))
     t0 = time.perf_counter()
-    compiled = step.lower(bank, state, first).compile()
+    with cache_events() as cache:
+        compiled = step.lower(bank, state, first).compile()
     compile_s = time.perf_counter() - t0
     for a in actions[: 1 + warmup]:  # the first call and `warmup` more (not timed)
         state = compiled(bank, state, jnp.broadcast_to(jnp.asarray(a, sim.dtype), (batch, 2)))
@@ -202,6 +204,7 @@ def bench_mjx(
         "cases": len(trees),
         "reset_compile_s": reset_s,
         "compile_s": compile_s,
+        "compile_cache": cache,  # persistent-cache hits and misses of the step's compile
         "wall_s": wall,
         "control_steps_per_s": batch * steps / wall,
         "physics_steps_per_s": batch * steps * config.substeps / wall,
@@ -276,7 +279,7 @@ def sim(
         cache = enable_compilation_cache()
         opts = {"schedule": schedule, "wall_every": wall_every, "impl": impl}
         out = bench_mjx(spec, batch, steps, config, seed, opts, profile_dir, warmup)
-        out["compilation_cache"] = cache  # compile_s is a cache load when the entry exists
+        out["compilation_cache"] = cache  # compile_cache["hits"] > 0: compile_s was a load
     out.update({"case": spec, "sim_config": asdict(config), "versions": versions()})
     if as_json:
         click.echo(json.dumps(out, indent=1, default=str))
@@ -297,4 +300,5 @@ def sim(
         f"mujoco-mjx {v.get('mujoco-mjx')}, python {v.get('python')}"
     )
     if backend == "mjx":
-        click.echo(f"  compilation cache: {out['compilation_cache'] or 'off'}")
+        hit = " (step loaded from it)" if out["compile_cache"]["hits"] else ""
+        click.echo(f"  compilation cache: {out['compilation_cache'] or 'off'}{hit}")

@@ -3,12 +3,14 @@
 `cpu_backend_env` gives the environment variables a process needs before its JAX backend starts
 (XLA_FLAGS from `cpu_xla_flags`, and NPROC; tests and benchmarks pass them to a subprocess);
 `MATMUL_PRECISION` wraps MjxSim's reset and step traces; `enable_compilation_cache` keeps the
-CLI's compiled programs on disk.
+CLI's compiled programs on disk and `cache_events` counts what it loaded.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 CPU_XLA_FLAG = "--xla_cpu_use_fusion_emitters=false"
 # GPUs run float32 matmuls as TF32 (10-bit mantissa) by default: too coarse for the stiff,
@@ -85,6 +87,35 @@ def enable_compilation_cache(environ: dict[str, str] | None = None) -> str | Non
 
         jax.config.update("jax_compilation_cache_dir", path)
     return path
+
+
+_CACHE_EVENTS = {
+    "/jax/compilation_cache/cache_hits": "hits",
+    "/jax/compilation_cache/cache_misses": "misses",
+}
+
+
+@contextmanager
+def cache_events() -> Iterator[dict[str, int]]:
+    """Count persistent-cache hits and misses of the compiles inside the block.
+
+    A loaded program is told apart from a compiled one by JAX's own monitoring events, not
+    by wall time: a cache load of the MJX step still took 9 s against a 17 s compile on a
+    loaded 2-core CI machine.
+    """
+    import jax
+
+    counts = {"hits": 0, "misses": 0}
+
+    def listen(event: str, **_: object) -> None:
+        if event in _CACHE_EVENTS:
+            counts[_CACHE_EVENTS[event]] += 1
+
+    jax.monitoring.register_event_listener(listen)
+    try:
+        yield counts
+    finally:
+        jax.monitoring.unregister_event_listener(listen)
 
 
 def _jaxlib_version() -> tuple[int, int]:

@@ -69,8 +69,9 @@ def test_bench_mjx_json(tmp_path):
     cache = tmp_path / "xla"
     doc = _bench_mjx(argv, str(cache))
     assert doc["compilation_cache"] == str(cache) and any(cache.iterdir())
+    assert doc["compile_cache"] == {"hits": 0, "misses": 1}  # compiled and stored
     again = _bench_mjx(argv, str(cache))
-    assert again["compile_s"] < 0.5 * doc["compile_s"]  # loaded, not compiled
+    assert again["compile_cache"] == {"hits": 1, "misses": 0}  # loaded, not compiled
     assert again["max_penetration_mm"] == doc["max_penetration_mm"]  # the same program
     assert doc["backend"] == "mjx" and doc["batch"] == 2 and doc["cases"] == 2
     assert doc["impl"] == "jax" and doc["sim_options"]["impl"] == "jax"
