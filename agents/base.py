@@ -23,6 +23,11 @@ class Agent(Protocol):
         """Action in [-1, 1]² for the current observation (info may carry privileged state)."""
 
 
+# Optional: an agent may also define `episode_stats() -> dict[str, int | float]`, read once at
+# the end of each episode; the protocol keeps it per episode as `agent_stats` (e.g. the
+# expert's failed tries by cause).
+
+
 class RandomAgent:
     """Uniform random actions (a floor for the success rate); seeded per episode."""
 

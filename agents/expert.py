@@ -157,6 +157,8 @@ class ExpertAgent:
         self._bend_prev: np.ndarray | None = None
         self._roll_log: deque[tuple[float, float]] = deque(maxlen=self.response_window)
         self.mode = ""  # what the controller is doing (for traces)
+        # Failed tries by what set them off (see episode_stats).
+        self._tries = dict.fromkeys(("", "off", "slack", "stalled", "slack_only"), 0)
         if self.ostium is not None:
             self.ostium.reset()
 
@@ -261,6 +263,18 @@ class ExpertAgent:
         k = ((self._retries + 1) // 2 - 1) % 2 + 1
         self._bias = self.retry_roll * k * (1 if self._retries % 2 else -1)
 
+    def _count_try(self, off: bool, buckled: bool, stalled: bool) -> None:
+        for cause, hit in (("", True), ("off", off), ("slack", buckled), ("stalled", stalled)):
+            self._tries[cause] += int(hit)
+        self._tries["slack_only"] += int(buckled and not (off or stalled))
+
+    def episode_stats(self) -> dict[str, int]:
+        """Failed tries of this episode by cause (a try may have several): `off` the path,
+        `slack` over `slack_mm`, `stalled` (no progress for `patience` steps), and
+        `slack_only`, the tries that only the slack check ended. An episode with no
+        `slack_only` try runs step for step the same at any larger `slack_mm`."""
+        return {f"tries_{k}".rstrip("_"): v for k, v in self._tries.items()}
+
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         shaft, bend = shaft_and_bend(info)
         self._update_response(shaft, bend)
@@ -307,7 +321,9 @@ class ExpertAgent:
         entering = self._enter_branch(info, path, tip, s, dist)
         if entering is not None:
             return entering
-        if self._phase in ("adv", "slow") and (off or buckled or self._since_best > self.patience):
+        stalled = self._since_best > self.patience
+        if self._phase in ("adv", "slow") and (off or buckled or stalled):
+            self._count_try(off, buckled, stalled)
             self._fail(s)
         if self._phase == "adv" and s > self._retry_s + 2 * self.lookahead_mm:
             self._retries, self._bias = 0, 0.0  # past the obstacle: aim straight again

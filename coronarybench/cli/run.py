@@ -277,7 +277,10 @@ def run(
 
         def tick(ep, metrics) -> None:
             done.append(ep)
-            journal.add(ep, {k: metrics[k] for k in EXTRA_METRICS})
+            extra = {k: metrics[k] for k in EXTRA_METRICS}
+            # The agent's own per-episode counters (CPU backend; {} where it keeps none).
+            extra["agent_stats"] = metrics.get("agent_stats", {})
+            journal.add(ep, extra)
             sr = sum(e.success for e in done) / len(done)
             bar.update(task, advance=1, sr=f"{sr:.0%}")
 

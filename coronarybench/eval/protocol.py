@@ -39,7 +39,8 @@ def trial_seed(base: int, case: str, target: int, trial: int) -> int:
 
 
 def run_episode(env, agent, case: int, target: int, seed: int) -> tuple[dict[str, Any], float]:
-    """One episode: the final info metrics (+ sim_error_reason) and the agent's compute time (s)."""
+    """One episode: the final info metrics (+ sim_error_reason, and agent_stats from the agent's
+    optional `episode_stats()`) and the agent's compute time (s)."""
     obs, info = env.reset(seed=seed, options={"case": case, "target": target})
     agent.reset(seed)
     compute = 0.0
@@ -51,6 +52,8 @@ def run_episode(env, agent, case: int, target: int, seed: int) -> tuple[dict[str
         if terminated or truncated:
             metrics = dict(info["metrics"])
             metrics["sim_error_reason"] = info.get("sim_error_reason", "")
+            stats = getattr(agent, "episode_stats", None)
+            metrics["agent_stats"] = dict(stats()) if callable(stats) else {}
             return metrics, compute
 
 

@@ -94,6 +94,11 @@ def test_expert_retracts_when_the_wire_buckles():
     agent = make_agent("expert")
     speeds = [agent.act(np.zeros(1), _info(5.0, 2.0 + i, (0.0, 0.0, 0.0)))[0] for i in range(6)]
     assert speeds[0] > 0.0 and speeds[-1] < 0.0
+    stats = agent.episode_stats()  # one try, ended by the slack check alone
+    assert stats == {"tries": 1, "tries_off": 0, "tries_slack": 1, "tries_stalled": 0,
+                     "tries_slack_only": 1}  # fmt: skip
+    agent.reset()
+    assert agent.episode_stats()["tries"] == 0
 
 
 def test_expert_holds_to_roll_for_a_few_steps_only():
