@@ -1,0 +1,180 @@
+"""Rerun only the episodes of a run that an agent setting can change, and pair them.
+
+    python benchmarks/rerun_episodes.py RUN.partial.jsonl --where tries_slack_only \
+        --agent-set slack_mm=12 --workers 2 --check 4 --out merged.json
+
+A larger `slack_mm` changes the expert only where its slack check alone ended a try: an
+episode whose `agent_stats` (kept per episode by `coronarybench run`) has no such try runs
+step for step the same with it. So only the episodes with `agent_stats[WHERE] > 0` are run
+again with `--agent-set`; the others are carried over. The task config is rebuilt from the
+run's record (an error if today's code cannot rebuild it exactly). `--check N` also reruns N of the
+carried-over episodes (chosen by `--seed`) and reports any that end differently, which tests
+that claim on this machine and code. Rerun on the machine (and code) of the run: a run from
+another platform differs by itself in a few per cent of its episodes (benchmarks.md, session
+28). Exit 1 when a checked episode differs.
+
+Prints the paired result (B = merged) and writes a results JSON (`--out`, atomically) whose
+episodes are the carried-over and the rerun ones, with `config.derived` saying which is which;
+`python benchmarks/paired_success.py RUN --out-file` compares the two.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from coronarybench.agents import make_agent
+from coronarybench.cli.options import parse_overrides
+from coronarybench.errors import InputError
+from coronarybench.eval.protocol import Protocol, evaluate_parallel
+from coronarybench.eval.results import Episode, make_results, write_json_atomic
+from coronarybench.tasks.config import NavConfig, default_config
+from coronarybench.tasks.coronary_nav import CoronaryNavEnv
+
+Key = tuple[str, int, int]
+
+
+def read_run(path: Path) -> tuple[dict, dict[Key, tuple[Episode, dict]]]:
+    """(config, {key: (episode, extra metrics)}) of a journal or a results JSON."""
+    from coronarybench.eval.journal import read_journal
+    from coronarybench.eval.results import load_results
+
+    if path.name.endswith(".jsonl"):
+        header, done = read_journal(path)
+        return header.get("config", header), done
+    doc = load_results(path)
+    extra = doc.get("episode_metrics") or [{} for _ in doc["episodes"]]
+    return doc["config"], {e.key: (e, m) for e, m in zip(doc["episodes"], extra, strict=True)}
+
+
+def select(done: dict[Key, tuple[Episode, dict]], where: str) -> tuple[list[Key], list[Key]]:
+    """(keys with agent_stats[where] > 0, the others); an episode without the stat is an error."""
+    chosen, rest = [], []
+    for key, (_, extra) in sorted(done.items()):
+        stats = extra.get("agent_stats")
+        if not isinstance(stats, dict) or where not in stats:
+            raise InputError(
+                f"{key}", f"no agent_stats[{where!r}] (a run from before it was kept?)"
+            )
+        (chosen if stats[where] > 0 else rest).append(key)
+    return chosen, rest
+
+
+def task_config(config: dict, path: Path) -> NavConfig:
+    """The run's task config, rebuilt as the default with the recorded fields that differ."""
+    want, default = config.get("task", {}), json.loads(json.dumps(default_config().to_dict()))
+    changes = {k: v for k, v in want.items() if k != "sim" and default.get(k) != v}
+    sim = want.get("sim", {})
+    changes |= {f"sim_{k}": v for k, v in sim.items() if default["sim"].get(k) != v}
+    try:
+        cfg = default_config().override(**changes)
+    except (InputError, TypeError) as err:
+        raise InputError(str(path), f"task config not rebuilt: {err}") from None
+    if json.loads(json.dumps(cfg.to_dict())) != want:
+        raise InputError(str(path), "task config not rebuilt exactly from today's code")
+    return cfg
+
+
+def rerun(
+    keys: list[Key], task: NavConfig, agent_kwargs: dict, workers: int
+) -> dict[Key, tuple[Episode, dict]]:
+    """Run exactly these (case, target, trial) episodes with the expert under `agent_kwargs`."""
+    names = sorted({k[0] for k in keys})
+    targets = sorted({k[1] for k in keys})
+    trials = max(k[2] for k in keys) + 1
+    todo = set(keys)
+    every = {(n, t, r) for n in names for t in targets for r in range(trials)}
+    protocol = Protocol(list(range(len(names))), targets, trials, 0)
+    out: dict[Key, tuple[Episode, dict]] = {}
+    evaluate_parallel(
+        partial(CoronaryNavEnv, dataset=None, cases=names, config=task),
+        partial(make_agent, "expert", **agent_kwargs),
+        protocol,
+        names,
+        workers,
+        on_episode=lambda ep, m: out.__setitem__(ep.key, (ep, m)),
+        skip=every - todo,
+    )
+    return out
+
+
+def dataset_split(name: str) -> tuple[str, str]:
+    """("synthetic", "test") from a case name such as "synthetic:test/0"."""
+    dataset, _, rest = name.partition(":")
+    return (dataset, rest.split("/")[0]) if rest else ("cases", "")
+
+
+def same(a: Episode, b: Episode) -> bool:
+    return a.success == b.success and a.steps == b.steps and a.sim_error == b.sim_error
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("run", type=Path, help="journal (*.partial.jsonl) or results JSON")
+    p.add_argument("--where", default="tries_slack_only", help="agent_stats key; rerun if > 0")
+    p.add_argument("--agent-set", action="append", default=[], help="expert override k=v")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--check", type=int, default=0, help="also rerun N carried-over episodes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args()
+    try:
+        config, done = read_run(args.run)
+        task = task_config(config, args.run)
+        if config.get("protocol", {}).get("seed", 0) != 0:
+            raise InputError(str(args.run), "only runs with the protocol seed 0 are supported")
+        base = dict(config["agent"]) if isinstance(config.get("agent"), dict) else {}
+        kwargs = base | parse_overrides(tuple(args.agent_set))
+        chosen, rest = select(done, args.where)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    rng = np.random.default_rng(args.seed)
+    picks = [rest[i] for i in rng.permutation(len(rest))[: args.check]]
+    new = rerun(chosen + picks, task, kwargs, args.workers) if chosen or picks else {}
+    mismatched = [k for k in picks if not same(done[k][0], new[k][0])]
+    for k in picks:
+        tag = "differs" if k in mismatched else "same"
+        print(f"check {k}: {tag} ({done[k][0].steps} / {new[k][0].steps} steps)")
+    merged = {k: done[k] for k in rest} | {k: new[k] for k in chosen}
+    keys = sorted(merged)
+    wins = sum(merged[k][0].success and not done[k][0].success for k in chosen)
+    losses = sum(done[k][0].success and not merged[k][0].success for k in chosen)
+    print(
+        f"{len(keys)} episodes, {len(chosen)} rerun with {kwargs} ({args.where} > 0); "
+        f"successes {sum(done[k][0].success for k in keys)} -> "
+        f"{sum(merged[k][0].success for k in keys)}; wins {wins}, losses {losses}; "
+        f"sim errors {sum(done[k][0].sim_error for k in keys)} -> "
+        f"{sum(merged[k][0].sim_error for k in keys)}; "
+        f"check: {len(picks) - len(mismatched)} of {len(picks)} carried-over episodes the same"
+    )
+    for k in chosen:
+        a, b = done[k][0], merged[k][0]
+        print(f"  {k}: {a.success:d} {a.steps} -> {b.success:d} {b.steps}")
+    derived = {
+        "from": str(args.run),
+        "where": args.where,
+        "rerun": [list(k) for k in chosen],
+        "checked": [list(k) for k in picks],
+        "check_mismatches": [list(k) for k in mismatched],
+    }
+    run_config = dict(config, agent=kwargs, derived=derived)
+    doc = make_results(
+        "expert",
+        *dataset_split(keys[0][0]),
+        run_config,
+        [merged[k][0] for k in keys],
+        {"episode_metrics": [merged[k][1] for k in keys]},
+    )
+    write_json_atomic(args.out, doc)
+    print(f"wrote {args.out}")
+    return 1 if mismatched else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""benchmarks/rerun_episodes.py: which episodes it reruns, the rebuilt task, the merged file."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from coronarybench.cli import main
+from coronarybench.errors import InputError
+from coronarybench.eval.results import Episode, load_results
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "rerun_episodes.py"
+
+
+@pytest.fixture(scope="module")
+def mod():
+    spec = importlib.util.spec_from_file_location("rerun_episodes", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _ep(case: str, target: int, success: bool = True, steps: int = 9) -> Episode:
+    return Episode(case, target, 0, success, 0.0, steps, steps / 7.5, 0.0, False, 0.0)
+
+
+def test_select_splits_by_the_stat_and_refuses_runs_without_it(mod):
+    done = {
+        ("a", 0, 0): (_ep("a", 0), {"agent_stats": {"tries_slack_only": 2}}),
+        ("a", 1, 0): (_ep("a", 1), {"agent_stats": {"tries_slack_only": 0}}),
+    }
+    assert mod.select(done, "tries_slack_only") == ([("a", 0, 0)], [("a", 1, 0)])
+    done[("a", 2, 0)] = (_ep("a", 2), {"wall_contact_fraction": 0.1})  # an older run's record
+    with pytest.raises(InputError, match="no agent_stats"):
+        mod.select(done, "tries_slack_only")
+
+
+def test_task_config_is_rebuilt_with_its_overrides(mod):
+    from coronarybench.tasks.config import default_config
+
+    cfg = default_config().override(max_steps=30, motion="static", sim_damping_ratio=0.5)
+    record = {"task": json.loads(json.dumps(cfg.to_dict()))}
+    assert mod.task_config(record, Path("run.json")) == cfg
+    record["task"]["no_such_field"] = 1
+    with pytest.raises(InputError, match="run.json"):
+        mod.task_config(record, Path("run.json"))
+
+
+def test_merged_run_reruns_the_chosen_and_checks_the_rest(mod, tmp_path, monkeypatch, capsys):
+    """A two-episode CLI run; one episode marked for a rerun under the same settings, the
+    other checked: the merged file equals the run, and a checked episode that ends otherwise
+    fails the script."""
+    argv = ["run", "--agent", "expert", "--dataset", "shape:ybif", "--targets", "2"]
+    argv += ["--trials", "1", "--max-steps", "25", "--motion", "static", "--quiet"]
+    argv += ["--out", str(tmp_path / "res")]
+    main(argv)
+    run = next((tmp_path / "res").glob("*.json"))
+    doc = json.loads(run.read_text())
+    doc["episode_metrics"][0]["agent_stats"]["tries"] = 1  # rerun target 0 only
+    doc["episode_metrics"][1]["agent_stats"]["tries"] = 0
+    run.write_text(json.dumps(doc))
+    out = tmp_path / "merged.json"
+    argv = [str(SCRIPT), str(run), "--where", "tries", "--check", "1", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    assert mod.main() == 0
+    printed = capsys.readouterr().out
+    assert "2 episodes, 1 rerun" in printed and "check: 1 of 1" in printed
+    merged, original = load_results(out), load_results(run)
+    assert [e.steps for e in merged["episodes"]] == [e.steps for e in original["episodes"]]
+    assert merged["config"]["derived"]["rerun"] == [[original["episodes"][0].case, 0, 0]]
+    assert merged["config"]["task"] == original["config"]["task"]
+    doc["episodes"][1]["steps"] += 1  # the carried-over episode now "ends otherwise"
+    run.write_text(json.dumps(doc))
+    assert mod.main() == 1
+    assert "differs" in capsys.readouterr().out
