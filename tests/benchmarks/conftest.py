@@ -1,11 +1,26 @@
-"""Stand-ins for a batched env state (the leaf paths of CoronaryNavMjx's under the training
-wrappers), for the tests of mjx_stability.py's saved states and stability_snapshots.py."""
+"""`load_script`, which imports a benchmarks/ script as a module; stand-ins for a batched env
+state (the leaf paths of CoronaryNavMjx's under the training wrappers), for the tests of
+mjx_stability.py's saved states and stability_snapshots.py."""
 
 from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
 
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def load_script(name: str) -> ModuleType:
+    """benchmarks/NAME.py as a module (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @struct.dataclass

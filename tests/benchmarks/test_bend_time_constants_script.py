@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 
@@ -12,14 +10,11 @@ from coronarybench.sim.config import SimConfig
 from coronarybench.sim.guidewire import discretize, load_guidewire
 from coronarybench.sim.scene import cantilever_xml
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "bend_time_constants.py"
+from .conftest import load_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("bend_time_constants", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bend_time_constants")
 
 
 class _Model:

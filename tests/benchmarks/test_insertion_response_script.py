@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "insertion_response.py"
-spec = importlib.util.spec_from_file_location("insertion_response", SCRIPT)
-mod = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(mod)
+from .conftest import load_script
+
+mod = load_script("insertion_response")
 
 
 def _env(**config) -> CoronaryNavEnv:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -13,15 +12,14 @@ from coronarybench.cli import main
 from coronarybench.errors import InputError
 from coronarybench.eval.results import Episode, load_results
 
+from .conftest import load_script
+
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "rerun_episodes.py"
 
 
 @pytest.fixture(scope="module")
 def mod():
-    spec = importlib.util.spec_from_file_location("rerun_episodes", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("rerun_episodes")
 
 
 def _ep(case: str, target: int, success: bool = True, steps: int = 9) -> Episode:

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
@@ -13,14 +10,12 @@ from coronarybench.sim.guidewire import load_guidewire
 from coronarybench.sim.scene import Scene, build_scene
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "roll_response.py"
+from .conftest import load_script
 
 
 @pytest.fixture
 def mod(monkeypatch):
-    spec = importlib.util.spec_from_file_location("roll_response", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("roll_response")
     monkeypatch.setattr(Scene, "model", Scene.model)  # undone after the test
     return module
 

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from coronarybench.errors import InputError
 
-from .conftest import fake_state
+from .conftest import fake_state, load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "stability_snapshots.py"
-spec = importlib.util.spec_from_file_location("stability_snapshots", SCRIPT)
-snapshots = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(snapshots)
+snapshots = load_script("stability_snapshots")
 
 
 def _stats(chunk: int, batch: int) -> dict:

@@ -3,7 +3,6 @@ without warp-lang (CI has none; the timings themselves need a GPU)."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -11,6 +10,8 @@ from types import SimpleNamespace
 import mujoco
 import numpy as np
 import pytest
+
+from .conftest import load_script
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "warp_step_cost.py"
 
@@ -30,10 +31,7 @@ XML = """
 @pytest.fixture
 def mod(monkeypatch):
     monkeypatch.syspath_prepend(str(SCRIPT.parent))  # its sibling mjx_stability.py
-    spec = importlib.util.spec_from_file_location("warp_step_cost", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("warp_step_cost")
 
 
 def test_world_i_holds_state_i_mod_s(mod):
