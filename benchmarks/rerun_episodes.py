@@ -33,6 +33,7 @@ from coronarybench.cli.options import parse_overrides
 from coronarybench.errors import InputError
 from coronarybench.eval.protocol import Protocol, evaluate_parallel
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
+from coronarybench.tasks.cases import resolve_cases
 from coronarybench.tasks.config import NavConfig, default_config
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
@@ -84,15 +85,21 @@ def rerun(
     keys: list[Key], task: NavConfig, agent_kwargs: dict, workers: int
 ) -> dict[Key, tuple[Episode, dict]]:
     """Run exactly these (case, target, trial) episodes with the expert under `agent_kwargs`."""
-    names = sorted({k[0] for k in keys})
+    runs = sorted({k[0] for k in keys})
+    dataset, split = dataset_split(runs[0])
+    if dataset in ("synthetic", "vmr"):  # case names of a dataset are not case specs
+        make_env = partial(CoronaryNavEnv, dataset=dataset, split=split, config=task)
+        names = resolve_cases(dataset, split).names
+    else:
+        make_env, names = partial(CoronaryNavEnv, dataset=None, cases=runs, config=task), runs
     targets = sorted({k[1] for k in keys})
     trials = max(k[2] for k in keys) + 1
     todo = set(keys)
-    every = {(n, t, r) for n in names for t in targets for r in range(trials)}
-    protocol = Protocol(list(range(len(names))), targets, trials, 0)
+    every = {(n, t, r) for n in runs for t in targets for r in range(trials)}
+    protocol = Protocol([names.index(n) for n in runs], targets, trials, 0)
     out: dict[Key, tuple[Episode, dict]] = {}
     evaluate_parallel(
-        partial(CoronaryNavEnv, dataset=None, cases=names, config=task),
+        make_env,
         partial(make_agent, "expert", **agent_kwargs),
         protocol,
         names,

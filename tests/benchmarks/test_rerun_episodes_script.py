@@ -49,11 +49,11 @@ def test_task_config_is_rebuilt_with_its_overrides(mod):
 
 
 def test_merged_run_reruns_the_chosen_and_checks_the_rest(mod, tmp_path, monkeypatch, capsys):
-    """A two-episode CLI run; one episode marked for a rerun under the same settings, the
-    other checked: the merged file equals the run, and a checked episode that ends otherwise
-    fails the script."""
-    argv = ["run", "--agent", "expert", "--dataset", "shape:ybif", "--targets", "2"]
-    argv += ["--trials", "1", "--max-steps", "25", "--motion", "static", "--quiet"]
+    """A two-episode CLI run on a synthetic case; one episode marked for a rerun under the
+    same settings, the other checked: the merged file equals the run, and a checked episode
+    that ends otherwise fails the script."""
+    argv = ["run", "--agent", "expert", "--dataset", "synthetic", "--cases", "1", "--targets", "2"]
+    argv += ["--trials", "1", "--max-steps", "12", "--quiet"]
     argv += ["--out", str(tmp_path / "res")]
     main(argv)
     run = next((tmp_path / "res").glob("*.json"))
