@@ -18,7 +18,9 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
   for `align_steps` at most; retries pull back ~10 mm so that the roll has room to act;
 - prolapse: with the tip held in a narrow branch, insertion went into a growing loop of slack in
   the wide proximal vessel until the shaft's wall load passed the 2 N error limit; slack over
-  `slack_mm` counts as a failed try;
+  `slack_mm` counts as a failed try. Deep in the tree the wire rides the bends' outer walls and
+  the cardiac motion moves the path by a few mm, so the session-4 limit of 4 mm fired while the
+  tip advanced; 12 mm won 9 and lost none of 105 paired episodes (benchmarks.md, session 29);
 - stalls in proximal bends: with a two-section wire the full shaft stiffness began 30 mm behind
   the tip, and pushing it into an R = 5 mm bend takes EI k^2 / 2 = 1.4 N, more than the 0.5 N
   velocity servo (synthetic test/19 and test/13 stalled at 49 mm of insertion). The shipped
@@ -91,7 +93,7 @@ class ExpertAgent:
         ease_force_n: float = 0.6,
         back_force_n: float = 1.2,
         tip_force_n: float = 0.4,
-        slack_mm: float = 4.0,
+        slack_mm: float = 12.0,
         retry_roll: float = 0.6,
         min_speed: float = 0.35,
         pull_mm: float = 10.0,

@@ -90,13 +90,17 @@ def test_expert_rolls_before_a_sharp_turn():
 
 
 def test_expert_retracts_when_the_wire_buckles():
-    """Insertion goes on while the tip stays put (a loop of slack forms): pull back."""
+    """Insertion goes on at full speed while the tip stays put (a loop of slack forms): pull
+    back once the slack passes slack_mm (12 mm), before the progress watchdog would."""
     agent = make_agent("expert")
-    speeds = [agent.act(np.zeros(1), _info(5.0, 2.0 + i, (0.0, 0.0, 0.0)))[0] for i in range(6)]
-    assert speeds[0] > 0.0 and speeds[-1] < 0.0
+    speeds = [agent.act(np.zeros(1), _info(5.0, 2.0 + 3 * i, (0, 0, 0)))[0] for i in range(6)]
+    assert min(speeds[:5]) > 0.0 and speeds[5] < 0.0  # 15 mm of slack at the sixth step
     stats = agent.episode_stats()  # one try, ended by the slack check alone
     assert stats == {"tries": 1, "tries_off": 0, "tries_slack": 1, "tries_stalled": 0,
                      "tries_slack_only": 1}  # fmt: skip
+    agent = make_agent("expert", slack_mm=4.0)  # the limit before session 29
+    speeds = [agent.act(np.zeros(1), _info(5.0, 2.0 + i, (0.0, 0.0, 0.0)))[0] for i in range(6)]
+    assert speeds[0] > 0.0 and speeds[-1] < 0.0 and agent.episode_stats()["tries_slack"] == 1
     agent.reset()
     assert agent.episode_stats()["tries"] == 0
 
