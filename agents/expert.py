@@ -20,7 +20,7 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
   the wide proximal vessel until the shaft's wall load passed the 2 N error limit; slack over
   `slack_mm` counts as a failed try. Deep in the tree the wire rides the bends' outer walls and
   the cardiac motion moves the path by a few mm, so the session-4 limit of 4 mm fired while the
-  tip advanced; 12 mm won 9 and lost none of 105 paired episodes (benchmarks.md, session 29);
+  tip advanced; 12 mm did better on every case paired in session 29 (benchmarks.md);
 - stalls in proximal bends: with a two-section wire the full shaft stiffness began 30 mm behind
   the tip, and pushing it into an R = 5 mm bend takes EI k^2 / 2 = 1.4 N, more than the 0.5 N
   velocity servo (synthetic test/19 and test/13 stalled at 49 mm of insertion). The shipped
