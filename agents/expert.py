@@ -47,6 +47,8 @@ __all__ = ["ExpertAgent", "point_at", "point_back", "project_on_polyline"]
 
 STEP_MM = 25.0 / 7.5  # insertion per control step at full speed
 ROLL_PER_STEP = np.pi / 7.5  # roll per control step at full rotation speed
+# ExpertAgent.episode_stats: failed tries, and those with each cause.
+TRY_STATS = ("tries", "tries_off", "tries_slack", "tries_stalled", "tries_slack_only")
 
 
 def shaft_and_bend(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +162,7 @@ class ExpertAgent:
         self._roll_log: deque[tuple[float, float]] = deque(maxlen=self.response_window)
         self.mode = ""  # what the controller is doing (for traces)
         # Failed tries by what set them off (see episode_stats).
-        self._tries = dict.fromkeys(("", "off", "slack", "stalled", "slack_only"), 0)
+        self._tries = dict.fromkeys(TRY_STATS, 0)
         if self.ostium is not None:
             self.ostium.reset()
 
@@ -266,16 +268,16 @@ class ExpertAgent:
         self._bias = self.retry_roll * k * (1 if self._retries % 2 else -1)
 
     def _count_try(self, off: bool, buckled: bool, stalled: bool) -> None:
-        for cause, hit in (("", True), ("off", off), ("slack", buckled), ("stalled", stalled)):
-            self._tries[cause] += int(hit)
-        self._tries["slack_only"] += int(buckled and not (off or stalled))
+        hits = (True, off, buckled, stalled, buckled and not (off or stalled))
+        for key, hit in zip(TRY_STATS, hits, strict=True):
+            self._tries[key] += int(hit)
 
     def episode_stats(self) -> dict[str, int]:
         """Failed tries of this episode by cause (a try may have several): `off` the path,
         `slack` over `slack_mm`, `stalled` (no progress for `patience` steps), and
         `slack_only`, the tries that only the slack check ended. An episode with no
         `slack_only` try runs step for step the same at any larger `slack_mm`."""
-        return {f"tries_{k}".rstrip("_"): v for k, v in self._tries.items()}
+        return dict(self._tries)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         shaft, bend = shaft_and_bend(info)

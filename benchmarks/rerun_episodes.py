@@ -13,9 +13,11 @@ that claim on this machine and code. Rerun on the machine (and code) of the run:
 another platform differs by itself in a few per cent of its episodes (benchmarks.md, session
 28). Exit 1 when a checked episode differs.
 
-Prints the paired result (B = merged) and writes a results JSON (`--out`, atomically) whose
-episodes are the carried-over and the rerun ones, with `config.derived` saying which is which;
-`python benchmarks/paired_success.py RUN --out-file` compares the two.
+`--dry-run` prints only the run's counters, summed over its failures and its successes, and
+how many episodes would be rerun. Otherwise it prints the paired result (B = merged) and
+writes a results JSON (`--out`, atomically) whose episodes are the carried-over and the rerun
+ones, with `config.derived` saying which is which; `python benchmarks/paired_success.py RUN
+OUT` compares the two.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 from coronarybench.agents import make_agent
 from coronarybench.cli.options import parse_overrides
 from coronarybench.errors import InputError
+from coronarybench.eval.journal import read_run
 from coronarybench.eval.protocol import Protocol, evaluate_parallel
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
 from coronarybench.tasks.cases import resolve_cases
@@ -38,19 +41,6 @@ from coronarybench.tasks.config import NavConfig, default_config
 from coronarybench.tasks.coronary_nav import CoronaryNavEnv
 
 Key = tuple[str, int, int]
-
-
-def read_run(path: Path) -> tuple[dict, dict[Key, tuple[Episode, dict]]]:
-    """(config, {key: (episode, extra metrics)}) of a journal or a results JSON."""
-    from coronarybench.eval.journal import read_journal
-    from coronarybench.eval.results import load_results
-
-    if path.name.endswith(".jsonl"):
-        header, done = read_journal(path)
-        return header.get("config", header), done
-    doc = load_results(path)
-    extra = doc.get("episode_metrics") or [{} for _ in doc["episodes"]]
-    return doc["config"], {e.key: (e, m) for e, m in zip(doc["episodes"], extra, strict=True)}
 
 
 def select(done: dict[Key, tuple[Episode, dict]], where: str) -> tuple[list[Key], list[Key]]:
@@ -110,6 +100,17 @@ def rerun(
     return out
 
 
+def print_stats(done: dict[Key, tuple[Episode, dict]], where: str, chosen: int) -> None:
+    """The run's agent_stats summed over its failures and its successes."""
+    print(f"{chosen} of {len(done)} episodes have {where} > 0")
+    for label, success in (("failures", False), ("successes", True)):
+        rows = [x["agent_stats"] for e, x in done.values() if e.success == success]
+        sums = {k: sum(r.get(k, 0) for r in rows) for k in (rows[0] if rows else {})}
+        n = sum(r.get(where, 0) > 0 for r in rows)
+        print(f"  {len(rows)} {label} ({n} with {where} > 0): " + ", ".join(
+            f"{k} {v}" for k, v in sums.items()))  # fmt: skip
+
+
 def dataset_split(name: str) -> tuple[str, str]:
     """("synthetic", "test") from a case name such as "synthetic:test/0"."""
     dataset, _, rest = name.partition(":")
@@ -128,8 +129,13 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--check", type=int, default=0, help="also rerun N carried-over episodes")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, help="merged results (required unless --dry-run)")
+    p.add_argument(
+        "--dry-run", action="store_true", help="only print the counters and the selection"
+    )
     args = p.parse_args()
+    if args.out is None and not args.dry_run:
+        p.error("--out is required (or --dry-run)")
     try:
         config, done = read_run(args.run)
         task = task_config(config, args.run)
@@ -141,6 +147,9 @@ def main() -> int:
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    print_stats(done, args.where, len(chosen))
+    if args.dry_run:
+        return 0
     rng = np.random.default_rng(args.seed)
     picks = [rest[i] for i in rng.permutation(len(rest))[: args.check]]
     new = rerun(chosen + picks, task, kwargs, args.workers) if chosen or picks else {}

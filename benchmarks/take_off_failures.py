@@ -19,15 +19,13 @@ from __future__ import annotations
 
 import argparse
 from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
 
 from coronarybench.agents.ostium import take_off_turns
 from coronarybench.agents.polyline import point_at
 from coronarybench.datasets import load_tree
-from coronarybench.eval.journal import read_journal
-from coronarybench.eval.results import load_results
+from coronarybench.eval.journal import read_run
 from coronarybench.tasks.cases import case_targets
 from coronarybench.tasks.config import default_config
 from coronarybench.vessels.curves import arclength
@@ -87,10 +85,7 @@ def main() -> None:
     ap.add_argument("--approach-bins", default="0,60,75,90,180", help="approach turn bins (deg)")
     ap.add_argument("--length-bins", default="0,50,100,150,250", help="path length bins (mm)")
     args = ap.parse_args()
-    if args.results.endswith(".jsonl"):  # a run cut short: its finished episodes
-        episodes = [ep for ep, _ in read_journal(Path(args.results))[1].values()]
-    else:
-        episodes = load_results(args.results)["episodes"]
+    episodes = [ep for ep, _ in read_run(args.results)[1].values()]  # a journal: those finished
     cfg = default_config()
     fails: dict[tuple[str, int], list[bool]] = defaultdict(list)
     for e in episodes:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from coronarybench.errors import InputError
-from coronarybench.eval.results import Episode
+from coronarybench.eval.results import Episode, load_results
 
 Key = tuple[str, int, int]
 
@@ -37,6 +37,18 @@ def read_journal(path: Path) -> tuple[dict[str, Any], dict[Key, tuple[Episode, d
             continue
         done[ep.key] = (ep, row.get("extra", {}))
     return head if isinstance(head, dict) else {}, done
+
+
+def read_run(path: str | os.PathLike) -> tuple[dict[str, Any], dict[Key, tuple[Episode, dict]]]:
+    """(config, {key: (episode, extra metrics)}) of a results file or of a journal
+    (``*.jsonl``: a run cut short, its finished episodes), for scripts that read either."""
+    path = Path(path)
+    if path.name.endswith(".jsonl"):
+        head, done = read_journal(path)
+        return head.get("config", head), done
+    doc = load_results(path)
+    extra = doc.get("episode_metrics") or [{} for _ in doc["episodes"]]
+    return doc["config"], {e.key: (e, m) for e, m in zip(doc["episodes"], extra, strict=True)}
 
 
 class Journal:

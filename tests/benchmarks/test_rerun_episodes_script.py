@@ -14,8 +14,6 @@ from coronarybench.eval.results import Episode, load_results
 
 from .conftest import load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "rerun_episodes.py"
-
 
 @pytest.fixture(scope="module")
 def mod():
@@ -62,7 +60,12 @@ def test_merged_run_reruns_the_chosen_and_checks_the_rest(mod, tmp_path, monkeyp
     doc["episode_metrics"][1]["agent_stats"]["tries"] = 0
     run.write_text(json.dumps(doc))
     out = tmp_path / "merged.json"
-    argv = [str(SCRIPT), str(run), "--where", "tries", "--check", "1", "--out", str(out)]
+    argv = [mod.__file__, str(run), "--where", "tries", "--dry-run"]
+    monkeypatch.setattr(sys, "argv", argv)
+    assert mod.main() == 0 and not out.exists()  # the selection and counters, nothing run
+    printed = capsys.readouterr().out
+    assert "1 of 2 episodes have tries > 0" in printed and "tries_slack_only" in printed
+    argv = [mod.__file__, str(run), "--where", "tries", "--check", "1", "--out", str(out)]
     monkeypatch.setattr(sys, "argv", argv)
     assert mod.main() == 0
     printed = capsys.readouterr().out

@@ -40,7 +40,9 @@ def test_tiny_run_writes_results(tmp_path, cli):
     extra = doc["episode_metrics"]
     assert len(extra) == 2 and all(0.0 <= x["wall_contact_fraction"] <= 1.0 for x in extra)
     assert all(x["waypoints_passed"] == x["n_waypoints"] for x in extra)  # successes pass all
-    assert all(x["agent_stats"]["tries"] >= 0 for x in extra)  # the expert's failed tries
+    from coronarybench.agents.expert import TRY_STATS
+
+    assert all(set(x["agent_stats"]) == set(TRY_STATS) for x in extra)  # the expert's counters
     assert "success rate" in out and "100.0%" in out
     assert not [p for p in os.listdir(tmp_path / "res") if p.endswith(".tmp")]
 
