@@ -13,6 +13,10 @@ that claim on this machine and code. Rerun on the machine (and code) of the run:
 another platform differs by itself in a few per cent of its episodes (benchmarks.md, session
 28). Exit 1 when a checked episode differs.
 
+`--complete` also runs, with `--agent-set`, the episodes of the run's protocol that its journal
+does not hold (a run cut short), so that the merged file is the whole protocol under the new
+setting; they are listed apart in `config.derived` and left out of the pairing.
+
 `--dry-run` prints only the run's counters, summed over its failures and its successes, and
 how many episodes would be rerun. Otherwise it prints the paired result (B = merged) and
 writes a results JSON (`--out`, atomically) whose episodes are the carried-over and the rerun
@@ -100,6 +104,16 @@ def rerun(
     return out
 
 
+def protocol_keys(config: dict, path: Path) -> set[Key]:
+    """Every (case, target, trial) of the run's recorded protocol."""
+    proto = config.get("protocol", {})
+    try:
+        cases, targets, trials = proto["cases"], int(proto["targets"]), int(proto["trials"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(str(path), "no protocol (cases, targets, trials) recorded") from None
+    return {(c, t, r) for c in cases for t in range(targets) for r in range(trials)}
+
+
 def print_stats(done: dict[Key, tuple[Episode, dict]], where: str, chosen: int) -> None:
     """The run's agent_stats summed over its failures and its successes."""
     print(f"{chosen} of {len(done)} episodes have {where} > 0")
@@ -131,6 +145,11 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, help="merged results (required unless --dry-run)")
     p.add_argument(
+        "--complete",
+        action="store_true",
+        help="also run the protocol's episodes the run did not finish (with --agent-set)",
+    )
+    p.add_argument(
         "--dry-run", action="store_true", help="only print the counters and the selection"
     )
     args = p.parse_args()
@@ -144,21 +163,25 @@ def main() -> int:
         base = dict(config["agent"]) if isinstance(config.get("agent"), dict) else {}
         kwargs = base | parse_overrides(tuple(args.agent_set))
         chosen, rest = select(done, args.where)
+        missing = sorted(protocol_keys(config, args.run) - set(done)) if args.complete else []
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print_stats(done, args.where, len(chosen))
+    if args.complete:
+        print(f"{len(missing)} episodes of the protocol not in the run, run with {kwargs}")
     if args.dry_run:
         return 0
     rng = np.random.default_rng(args.seed)
     picks = [rest[i] for i in rng.permutation(len(rest))[: args.check]]
-    new = rerun(chosen + picks, task, kwargs, args.workers) if chosen or picks else {}
+    todo = chosen + missing + picks
+    new = rerun(todo, task, kwargs, args.workers) if todo else {}
     mismatched = [k for k in picks if not same(done[k][0], new[k][0])]
     for k in picks:
         tag = "differs" if k in mismatched else "same"
         print(f"check {k}: {tag} ({done[k][0].steps} / {new[k][0].steps} steps)")
-    merged = {k: done[k] for k in rest} | {k: new[k] for k in chosen}
-    keys = sorted(merged)
+    merged = {k: done[k] for k in rest} | {k: new[k] for k in chosen + missing}
+    keys = sorted(done)  # the pairing: the episodes both have
     wins = sum(merged[k][0].success and not done[k][0].success for k in chosen)
     losses = sum(done[k][0].success and not merged[k][0].success for k in chosen)
     print(
@@ -169,6 +192,10 @@ def main() -> int:
         f"{sum(merged[k][0].sim_error for k in keys)}; "
         f"check: {len(picks) - len(mismatched)} of {len(picks)} carried-over episodes the same"
     )
+    if missing:
+        n_ok = sum(new[k][0].success for k in missing)
+        print(f"{len(missing)} missing episodes run: {n_ok} successes")
+    keys = sorted(merged)
     for k in chosen:
         a, b = done[k][0], merged[k][0]
         print(f"  {k}: {a.success:d} {a.steps} -> {b.success:d} {b.steps}")
@@ -176,6 +203,7 @@ def main() -> int:
         "from": str(args.run),
         "where": args.where,
         "rerun": [list(k) for k in chosen],
+        "missing_run": [list(k) for k in missing],
         "checked": [list(k) for k in picks],
         "check_mismatches": [list(k) for k in mismatched],
     }

@@ -72,3 +72,24 @@ def test_error_records_say_where_each_error_was(capsys):
     out = capsys.readouterr().out
     assert "| 101-200 | 0 | 1 | 2 |" in out
     assert "outside: cases (errors) 1 (1)" in out
+
+
+def test_stopper_stops_on_a_signal_a_stop_file_or_the_wall_clock(tmp_path):
+    import os
+    import signal
+
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        stop = stability.Stopper(max_wall=3600.0, stop_file=str(tmp_path / "stop"))
+        assert stop.reason is None
+        (tmp_path / "stop").touch()
+        assert "stop file" in stop.reason
+        stop = stability.Stopper(max_wall=3600.0)
+        os.kill(os.getpid(), signal.SIGTERM)  # handled: the process goes on
+        assert stop.reason == "SIGTERM"
+        stop = stability.Stopper(max_wall=0.0)
+        stop.start()
+        assert stop.reason == "--max-wall 0 s"
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)

@@ -49,7 +49,7 @@ def test_task_config_is_rebuilt_with_its_overrides(mod):
 def test_merged_run_reruns_the_chosen_and_checks_the_rest(mod, tmp_path, monkeypatch, capsys):
     """A two-episode CLI run on a synthetic case; one episode marked for a rerun under the
     same settings, the other checked: the merged file equals the run, and a checked episode
-    that ends otherwise fails the script."""
+    that ends otherwise fails the script; --complete runs what a run cut short lacks."""
     argv = ["run", "--agent", "expert", "--dataset", "synthetic", "--cases", "1", "--targets", "2"]
     argv += ["--trials", "1", "--max-steps", "12", "--quiet"]
     argv += ["--out", str(tmp_path / "res")]
@@ -78,3 +78,14 @@ def test_merged_run_reruns_the_chosen_and_checks_the_rest(mod, tmp_path, monkeyp
     run.write_text(json.dumps(doc))
     assert mod.main() == 1
     assert "differs" in capsys.readouterr().out
+    # a run cut short after target 0: --complete runs target 1 too, under the new settings
+    del doc["episodes"][1], doc["episode_metrics"][1]
+    doc["episode_metrics"][0]["agent_stats"]["tries"] = 0
+    run.write_text(json.dumps(doc))
+    argv = [mod.__file__, str(run), "--where", "tries", "--complete", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    assert mod.main() == 0
+    assert "1 missing episodes run" in capsys.readouterr().out
+    merged = load_results(out)
+    assert [e.steps for e in merged["episodes"]] == [e.steps for e in original["episodes"]]
+    assert merged["config"]["derived"]["missing_run"] == [[original["episodes"][1].case, 1, 0]]
