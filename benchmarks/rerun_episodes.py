@@ -17,6 +17,10 @@ another platform differs by itself in a few per cent of its episodes (benchmarks
 does not hold (a run cut short), so that the merged file is the whole protocol under the new
 setting; they are listed apart in `config.derived` and left out of the pairing.
 
+Finished episodes are appended to OUT.partial.jsonl as they come; `--resume` goes on from it
+after an interruption (the same run, settings and selection), and it is deleted once OUT is
+written.
+
 `--dry-run` prints only the run's counters, summed over its failures and its successes, and
 how many episodes would be rerun. Otherwise it prints the paired result (B = merged) and
 writes a results JSON (`--out`, atomically) whose episodes are the carried-over and the rerun
@@ -29,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -37,7 +42,7 @@ import numpy as np
 from coronarybench.agents import make_agent
 from coronarybench.cli.options import parse_overrides
 from coronarybench.errors import InputError
-from coronarybench.eval.journal import read_run
+from coronarybench.eval.journal import Journal, read_run
 from coronarybench.eval.protocol import Protocol, evaluate_parallel
 from coronarybench.eval.results import Episode, make_results, write_json_atomic
 from coronarybench.tasks.cases import resolve_cases
@@ -76,9 +81,14 @@ def task_config(config: dict, path: Path) -> NavConfig:
 
 
 def rerun(
-    keys: list[Key], task: NavConfig, agent_kwargs: dict, workers: int
+    keys: list[Key],
+    task: NavConfig,
+    agent_kwargs: dict,
+    workers: int,
+    on_episode: Callable[[Episode, dict], None] | None = None,
 ) -> dict[Key, tuple[Episode, dict]]:
-    """Run exactly these (case, target, trial) episodes with the expert under `agent_kwargs`."""
+    """Run exactly these (case, target, trial) episodes with the expert under `agent_kwargs`
+    (`on_episode` sees each as it finishes)."""
     runs = sorted({k[0] for k in keys})
     dataset, split = dataset_split(runs[0])
     if dataset in ("synthetic", "vmr"):  # case names of a dataset are not case specs
@@ -92,13 +102,19 @@ def rerun(
     every = {(n, t, r) for n in runs for t in targets for r in range(trials)}
     protocol = Protocol([names.index(n) for n in runs], targets, trials, 0)
     out: dict[Key, tuple[Episode, dict]] = {}
+
+    def done(ep: Episode, m: dict) -> None:
+        out[ep.key] = (ep, m)
+        if on_episode is not None:
+            on_episode(ep, m)
+
     evaluate_parallel(
         make_env,
         partial(make_agent, "expert", **agent_kwargs),
         protocol,
         names,
         workers,
-        on_episode=lambda ep, m: out.__setitem__(ep.key, (ep, m)),
+        on_episode=done,
         skip=every - todo,
     )
     return out
@@ -150,6 +166,9 @@ def main() -> int:
         help="also run the protocol's episodes the run did not finish (with --agent-set)",
     )
     p.add_argument(
+        "--resume", action="store_true", help="go on from OUT.partial.jsonl (a rerun cut off)"
+    )
+    p.add_argument(
         "--dry-run", action="store_true", help="only print the counters and the selection"
     )
     args = p.parse_args()
@@ -175,7 +194,19 @@ def main() -> int:
     rng = np.random.default_rng(args.seed)
     picks = [rest[i] for i in rng.permutation(len(rest))[: args.check]]
     todo = chosen + missing + picks
-    new = rerun(todo, task, kwargs, args.workers) if todo else {}
+    # Finished episodes go to a journal beside --out, so a cut-off rerun goes on (--resume).
+    head = {"run": str(args.run), "agent": kwargs, "todo": [list(k) for k in todo]}
+    try:
+        journal = Journal(Path(f"{args.out}.partial.jsonl"), head, resume=args.resume)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    new = dict(journal.done)
+    if new:
+        print(f"resumed: {len(new)} of {len(todo)} episodes from {journal.path}")
+    rest_todo = [k for k in todo if k not in new]
+    if rest_todo:
+        new |= rerun(rest_todo, task, kwargs, args.workers, on_episode=journal.add)
     mismatched = [k for k in picks if not same(done[k][0], new[k][0])]
     for k in picks:
         tag = "differs" if k in mismatched else "same"
@@ -216,6 +247,7 @@ def main() -> int:
         {"episode_metrics": [merged[k][1] for k in keys]},
     )
     write_json_atomic(args.out, doc)
+    journal.close(delete=True)
     print(f"wrote {args.out}")
     return 1 if mismatched else 0
 

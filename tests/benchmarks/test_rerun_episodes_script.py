@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -10,6 +11,7 @@ import pytest
 
 from coronarybench.cli import main
 from coronarybench.errors import InputError
+from coronarybench.eval.journal import Journal
 from coronarybench.eval.results import Episode, load_results
 
 from .conftest import load_script
@@ -74,6 +76,21 @@ def test_merged_run_reruns_the_chosen_and_checks_the_rest(mod, tmp_path, monkeyp
     assert [e.steps for e in merged["episodes"]] == [e.steps for e in original["episodes"]]
     assert merged["config"]["derived"]["rerun"] == [[original["episodes"][0].case, 0, 0]]
     assert merged["config"]["task"] == original["config"]["task"]
+    journal_path = Path(f"{out}.partial.jsonl")
+    assert not journal_path.exists()  # deleted once the merged file is written
+    # a rerun cut off after one episode: --resume takes it from the journal, runs the other
+    case = original["episodes"][0].case
+    head = {"run": str(run), "agent": merged["config"]["agent"]}
+    head["todo"] = [[case, 0, 0], [case, 1, 0]]
+    journal = Journal(journal_path, head, resume=False)
+    first = merged["episodes"][0]
+    journal.add(dataclasses.replace(first, steps=first.steps + 100), merged["episode_metrics"][0])
+    journal.close(delete=False)
+    monkeypatch.setattr(sys, "argv", [*argv, "--resume"])
+    assert mod.main() == 0
+    assert "resumed: 1 of 2 episodes" in capsys.readouterr().out
+    assert load_results(out)["episodes"][0].steps == first.steps + 100  # from the journal
+    assert not journal_path.exists()
     doc["episodes"][1]["steps"] += 1  # the carried-over episode now "ends otherwise"
     run.write_text(json.dumps(doc))
     assert mod.main() == 1
