@@ -20,6 +20,7 @@ def _register() -> None:
     from coronarybench.cli.bench import bench
     from coronarybench.cli.compare import compare
     from coronarybench.cli.data import data
+    from coronarybench.cli.merge import merge
     from coronarybench.cli.report import report
     from coronarybench.cli.run import run
     from coronarybench.cli.scene import scene
@@ -27,6 +28,7 @@ def _register() -> None:
     cli.add_command(bench)
     cli.add_command(compare)
     cli.add_command(data)
+    cli.add_command(merge)
     cli.add_command(report)
     cli.add_command(run)
     cli.add_command(scene)
