@@ -10,7 +10,9 @@ parent's), with how far the
 target lies beyond it, and its approach turn: the angle between the chord of the parent over
 the `--approach` mm before the junction (the line a pushed wire takes through a bend there)
 and the branch's first 3 mm. Then the failure rate grouped by the turn (0: no narrower branch
-on the path), by depth, and by the approach turn. Reads only the vessel trees (no
+on the path), by depth, by the approach turn and by the path's length, and, for each failure
+with its `initial_path_mm` recorded, where along the path it ended against the next take-off
+of `--sharp` deg or more. Reads only the vessel trees (no
 simulation), so it takes seconds. A run's journal (`coronarybench run`'s OUT/NAME.partial.jsonl)
 gives its finished episodes.
 """
@@ -61,6 +63,19 @@ def sharpest_take_off(
     return float(np.degrees(turn)), float(sp[-1] - s), float(s), float(r_in), r_out, approach
 
 
+def failure_end(tree, node: int, ep, initial_mm: float, max_ratio: float, sharp: float):
+    """(arclength from the inlet where the failed episode `ep` ended, the next take-off of
+    `sharp` deg or more at or ahead of it, or None): the end is the path length less the
+    remaining path (RD x the initial path), so a tip drawn back at the end counts where it
+    was drawn back to; "at or ahead" takes the take-offs up to 3 mm behind the end."""
+    path = tree.path_to_inlet(int(node))
+    pts = tree.points[path]
+    s_end = float(arclength(pts)[-1]) - ep.relative_distance * initial_mm
+    found = take_off_turns(pts, tree.radii[path], min_turn_rad=0.0, max_ratio=max_ratio)
+    ahead = [s for s, _, t in found if np.degrees(t) >= sharp and s > s_end - 3.0]
+    return s_end, (min(ahead) if ahead else None)
+
+
 def print_bins(title: str, rows: list[tuple], col: int, bins: str) -> None:
     """Markdown table of the pairs, episodes and failures of `rows` (case, target, failed,
     trials, ...) binned by `rows[k][col]` at the comma-separated edges `bins` (the last bin
@@ -85,7 +100,8 @@ def main() -> None:
     ap.add_argument("--approach-bins", default="0,60,75,90,180", help="approach turn bins (deg)")
     ap.add_argument("--length-bins", default="0,50,100,150,250", help="path length bins (mm)")
     args = ap.parse_args()
-    episodes = [ep for ep, _ in read_run(args.results)[1].values()]  # a journal: those finished
+    run = read_run(args.results)[1]  # a journal: the episodes finished
+    episodes = [ep for ep, _ in run.values()]
     cfg = default_config()
     fails: dict[tuple[str, int], list[bool]] = defaultdict(list)
     for e in episodes:
@@ -116,6 +132,37 @@ def main() -> None:
     title = f"approach turn (deg) over {args.approach:g} mm, turns >= {args.sharp:g} deg"
     print_bins(title, sharp, 6, args.approach_bins)
     print_bins("path length from the inlet (mm), every pair", rows, 7, args.length_bins)
+    print_failure_ends(run, trees, cfg, args)
+
+
+def print_failure_ends(run: dict, trees: dict, cfg, args) -> None:
+    """Where each failure ended against the next sharp take-off, and a count of the three
+    cases: within 5 mm before it (stopped at its mouth), further before it, none ahead."""
+    kinds: dict[str, int] = defaultdict(int)
+    print(f"\nfailures: where the tip ended, and the next take-off >= {args.sharp:g} deg")
+    for (case, target, trial), (ep, extra) in sorted(run.items()):
+        if ep.success or "initial_path_mm" not in extra:
+            continue
+        tree = trees[case]
+        nodes = case_targets(
+            tree, case, cfg.n_targets, cfg.target_min_distance_mm, cfg.target_min_radius_mm
+        )
+        s_end, s_next = failure_end(
+            tree, int(nodes[target]), ep, extra["initial_path_mm"], args.max_ratio, args.sharp
+        )
+        if s_next is None:
+            kinds["none ahead"] += 1
+            where = "none ahead"
+        else:
+            kinds["within 5 mm before" if s_end - s_next >= -5 else "further before"] += 1
+            where = f"at {s_next:5.1f} mm ({s_end - s_next:+5.1f} mm)"
+        print(
+            f"{case:20s} target {target:2d} trial {trial}: ended at {s_end:5.1f} mm | next {where}"
+        )
+    print(
+        f"within 5 mm before a take-off: {kinds['within 5 mm before']}; further before one: "
+        f"{kinds['further before']}; none ahead: {kinds['none ahead']}"
+    )
 
 
 if __name__ == "__main__":

@@ -75,3 +75,28 @@ def test_a_runs_journal_is_read_like_a_results_file(tmp_path):
     ).stdout
     assert "synthetic:test/16    target  0: 1/2 failed" in out
     assert "| 53-60 | 1 | 2 | 1 (50 %) |" in out
+
+
+def test_failures_are_placed_against_the_next_sharp_take_off(tmp_path):
+    sys.path.insert(0, str(SCRIPT.parent))
+    from take_off_failures import arclength, case_targets, default_config, load_tree
+
+    cfg, case = default_config(), "synthetic:test/16"
+    tree = load_tree(case)
+    node = case_targets(tree, case, cfg.n_targets, cfg.target_min_distance_mm, 0.5)[0]
+    length = float(arclength(tree.points[tree.path_to_inlet(int(node))])[-1])
+    # target 0 lies beyond the 53 deg take-off at 48.8 mm; an initial path of 100 mm and RD
+    # d put the tip at length - 100 d from the inlet, so RD = (length - end) / 100
+    ends = {0: 47.0, 1: 20.0, 2: length}  # 1.8 mm before the take-off, far before, past it
+    eps = [
+        Episode(case, 0, t, False, (length - s) / 100.0, 400, 53.3, 0.1, False, 0.0)
+        for t, s in ends.items()
+    ]
+    extra = {"episode_metrics": [{"initial_path_mm": 100.0} for _ in eps]}
+    doc = make_results("expert", "synthetic", "test", {}, eps, extra)
+    path = write_json_atomic(tmp_path / "r.json", doc)
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT), str(path)], capture_output=True, text=True, check=True
+    ).stdout
+    assert "trial 0: ended at  47.0 mm | next at  48.8 mm ( -1.8 mm)" in out
+    assert "within 5 mm before a take-off: 1; further before one: 1; none ahead: 1" in out
