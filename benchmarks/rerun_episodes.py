@@ -212,21 +212,20 @@ def main() -> int:
         tag = "differs" if k in mismatched else "same"
         print(f"check {k}: {tag} ({done[k][0].steps} / {new[k][0].steps} steps)")
     merged = {k: done[k] for k in rest} | {k: new[k] for k in chosen + missing}
-    keys = sorted(done)  # the pairing: the episodes both have
+    paired = sorted(done)  # the episodes both have
     wins = sum(merged[k][0].success and not done[k][0].success for k in chosen)
     losses = sum(done[k][0].success and not merged[k][0].success for k in chosen)
     print(
-        f"{len(keys)} episodes, {len(chosen)} rerun with {kwargs} ({args.where} > 0); "
-        f"successes {sum(done[k][0].success for k in keys)} -> "
-        f"{sum(merged[k][0].success for k in keys)}; wins {wins}, losses {losses}; "
-        f"sim errors {sum(done[k][0].sim_error for k in keys)} -> "
-        f"{sum(merged[k][0].sim_error for k in keys)}; "
+        f"{len(paired)} episodes, {len(chosen)} rerun with {kwargs} ({args.where} > 0); "
+        f"successes {sum(done[k][0].success for k in paired)} -> "
+        f"{sum(merged[k][0].success for k in paired)}; wins {wins}, losses {losses}; "
+        f"sim errors {sum(done[k][0].sim_error for k in paired)} -> "
+        f"{sum(merged[k][0].sim_error for k in paired)}; "
         f"check: {len(picks) - len(mismatched)} of {len(picks)} carried-over episodes the same"
     )
     if missing:
         n_ok = sum(new[k][0].success for k in missing)
         print(f"{len(missing)} missing episodes run: {n_ok} successes")
-    keys = sorted(merged)
     for k in chosen:
         a, b = done[k][0], merged[k][0]
         print(f"  {k}: {a.success:d} {a.steps} -> {b.success:d} {b.steps}")
@@ -239,6 +238,7 @@ def main() -> int:
         "check_mismatches": [list(k) for k in mismatched],
     }
     run_config = dict(config, agent=kwargs, derived=derived)
+    keys = sorted(merged)
     doc = make_results(
         "expert",
         *dataset_split(keys[0][0]),

@@ -63,7 +63,7 @@ def load_state(path: str, template):
 
 class Stopper:
     """Asks a count to stop between chunks: on SIGTERM or SIGINT, once `stop_file` exists, or
-    once `max_wall` seconds have passed since `start()`. `reason` says which (None: go on)."""
+    once `max_wall` seconds have passed since it was made. `reason` says which (None: go on)."""
 
     def __init__(self, max_wall: float, stop_file: str | None = None) -> None:
         self.max_wall, self.stop_file = max_wall, stop_file
@@ -74,9 +74,6 @@ class Stopper:
 
     def _on_signal(self, signum: int, _frame) -> None:
         self.signal = signal.Signals(signum).name
-
-    def start(self) -> None:
-        self.t0 = time.perf_counter()
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0

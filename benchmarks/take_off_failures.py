@@ -106,14 +106,15 @@ def main() -> None:
     fails: dict[tuple[str, int], list[bool]] = defaultdict(list)
     for e in episodes:
         fails[(e.case, e.target)].append(not e.success)
-    rows, trees = [], {}
+    rows, trees = [], {}  # case -> (tree, its target nodes)
     for case, target in sorted(fails, key=lambda k: (int(k[0].rsplit("/", 1)[-1]), k[1])):
         if case not in trees:
-            trees[case] = load_tree(case)
-        tree = trees[case]
-        nodes = case_targets(
-            tree, case, cfg.n_targets, cfg.target_min_distance_mm, cfg.target_min_radius_mm
-        )
+            tree = load_tree(case)
+            nodes = case_targets(
+                tree, case, cfg.n_targets, cfg.target_min_distance_mm, cfg.target_min_radius_mm
+            )
+            trees[case] = tree, nodes
+        tree, nodes = trees[case]
         turn, beyond, s_j, r_in, r_out, appr = sharpest_take_off(
             tree, int(nodes[target]), args.max_ratio, args.approach
         )
@@ -132,10 +133,10 @@ def main() -> None:
     title = f"approach turn (deg) over {args.approach:g} mm, turns >= {args.sharp:g} deg"
     print_bins(title, sharp, 6, args.approach_bins)
     print_bins("path length from the inlet (mm), every pair", rows, 7, args.length_bins)
-    print_failure_ends(run, trees, cfg, args)
+    print_failure_ends(run, trees, args)
 
 
-def print_failure_ends(run: dict, trees: dict, cfg, args) -> None:
+def print_failure_ends(run: dict, trees: dict, args) -> None:
     """Where each failure ended against the next sharp take-off, and a count of the three
     cases: within 5 mm before it (stopped at its mouth), further before it, none ahead."""
     kinds: dict[str, int] = defaultdict(int)
@@ -143,10 +144,7 @@ def print_failure_ends(run: dict, trees: dict, cfg, args) -> None:
     for (case, target, trial), (ep, extra) in sorted(run.items()):
         if ep.success or "initial_path_mm" not in extra:
             continue
-        tree = trees[case]
-        nodes = case_targets(
-            tree, case, cfg.n_targets, cfg.target_min_distance_mm, cfg.target_min_radius_mm
-        )
+        tree, nodes = trees[case]
         s_end, s_next = failure_end(
             tree, int(nodes[target]), ep, extra["initial_path_mm"], args.max_ratio, args.sharp
         )

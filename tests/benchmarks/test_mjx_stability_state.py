@@ -88,7 +88,6 @@ def test_stopper_stops_on_a_signal_a_stop_file_or_the_wall_clock(tmp_path):
         os.kill(os.getpid(), signal.SIGTERM)  # handled: the process goes on
         assert stop.reason == "SIGTERM"
         stop = stability.Stopper(max_wall=0.0)
-        stop.start()
         assert stop.reason == "--max-wall 0 s"
     finally:
         for s, h in handlers.items():
