@@ -26,7 +26,10 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
   velocity servo (synthetic test/19 and test/13 stalled at 49 mm of insertion). The shipped
   wires now taper (GuidewireSpec.taper_length_mm); the drive is still a velocity servo (stall
   load ~0.5 N x speed command), and pushing at full speed into a stall made the tip pierce a
-  0.6 mm lumen (test/0 target 0), so it is not done;
+  0.6 mm lumen (test/0 target 0), so it is not done; but a slowed command (0.35-0.5 at a
+  sharp turn or on a re-approach) is a weaker push, and deep in it stalled the slide for tens
+  of steps with the tip on the path (synthetic test/6 target 12, session 31): while the slide
+  lags the command, the command is raised step by step (`push_boost`);
 - roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction;
 - the J-tip turning against the proximal roll in curved vessels (whip; synthetic test/2 turned
   -0.45 x the hub's roll at 1.5 N, benchmarks/roll_response.py): the response's sign is
@@ -106,6 +109,7 @@ class ExpertAgent:
         response_flip: float = 0.2,
         ostium: bool | dict[str, float] = False,
         retry_random: bool = False,
+        push_boost: float = 0.25,
     ) -> None:
         self.lookahead_mm = lookahead_mm
         self.off_path_mm = off_path_mm
@@ -132,6 +136,11 @@ class ExpertAgent:
         # Opt-in: random retry offsets lost 4 and won none of 76 episodes against the fixed
         # schedule (benchmarks.md, session 27): a large offset spoils easy targets.
         self.retry_random = retry_random
+        # The drive is a velocity servo: its force is ~0.5 N x the speed command, so a slowed
+        # approach stalls in tortuous distal vessels (synthetic test/6 target 12: the insertion
+        # held at 104 mm for 30 steps at 0.35). While the slide moves less than half of what
+        # was commanded, the command rises by `push_boost` a step (0 turns this off).
+        self.push_boost = push_boost
         # Side-branch entry (agents/ostium.py); a dict sets its fields. Off by default: it
         # needs the side-branch tip shape (guidewire workhorse-sb: 74 % vs 69 % on the 120
         # issue-6 episodes), which is not the task's wire yet (benchmarks.md, session 11).
@@ -153,6 +162,9 @@ class ExpertAgent:
         self._slack_ref = np.inf
         self._roll_dir = 0.0
         self._creep = 0  # consecutive steps held in place to roll
+        self._boost = 0.0  # added to a forward command while the slide lags it
+        self._ins_prev: float | None = None
+        self._last_speed = 0.0
         # Roll response: +1 while the J-tip turns the way the proximal roll is commanded, -1
         # where it turns the other way (benchmarks/roll_response.py: synthetic test/2 at 1.5 N,
         # +7.97 rad of proximal roll turned the tip -3.56 rad; shape:curved +5.40 of +7.97).
@@ -282,9 +294,22 @@ class ExpertAgent:
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         shaft, bend = shaft_and_bend(info)
         self._update_response(shaft, bend)
+        self._update_boost(float(info.get("insertion_mm", 0.0)))
         action = self._act(info, shaft, bend)
-        self._last_roll = float(action[1])
+        self._last_speed, self._last_roll = float(action[0]), float(action[1])
         return action
+
+    def _update_boost(self, insertion: float) -> None:
+        """Raise the push while the slide lags a forward command, ease it once it follows."""
+        prev, self._ins_prev = self._ins_prev, insertion
+        if prev is None or self._last_speed <= 0.05:
+            self._boost = 0.0
+            return
+        moved = (insertion - prev) / (self._last_speed * STEP_MM)
+        if moved < 0.5:
+            self._boost = min(1.0, self._boost + self.push_boost)
+        elif moved > 0.8:
+            self._boost = max(0.0, self._boost - self.push_boost)
 
     def _act(self, info: dict[str, Any], shaft: np.ndarray, bend: np.ndarray) -> np.ndarray:
         path = np.asarray(info["planned_path"])
@@ -367,6 +392,8 @@ class ExpertAgent:
         if self._phase == "slow":
             speed = min(speed, self.align_speed)
         speed = min(speed, max(self.min_speed, 0.6 * rem / STEP_MM))
+        if speed > 0.0:
+            speed = min(1.0, speed + self._boost)
         # A hard wall contact (the wire pressed into a bend or the tip into a wall): ease off,
         # or back off a little, as an operator would, instead of pushing through. A loaded
         # tip while rolling is how it pokes through a thin wall: hold the insertion then.
