@@ -28,8 +28,8 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
   load ~0.5 N x speed command), and pushing at full speed into a stall made the tip pierce a
   0.6 mm lumen (test/0 target 0), so it is not done; but a slowed command (0.35-0.5 at a
   sharp turn or on a re-approach) is a weaker push, and deep in it stalled the slide for tens
-  of steps with the tip on the path (synthetic test/6 target 12, session 31): while the slide
-  lags the command, the command is raised step by step (`push_boost`);
+  of steps with the tip on the path (synthetic test/6 target 12, session 31). `push_boost`
+  raises the command step by step while the slide lags it (opt-in: no gain over the split);
 - roll chatter at +-pi (the servo flipped direction every step): hysteresis on the direction;
 - the J-tip turning against the proximal roll in curved vessels (whip; synthetic test/2 turned
   -0.45 x the hub's roll at 1.5 N, benchmarks/roll_response.py): the response's sign is
@@ -109,7 +109,7 @@ class ExpertAgent:
         response_flip: float = 0.2,
         ostium: bool | dict[str, float] = False,
         retry_random: bool = False,
-        push_boost: float = 0.25,
+        push_boost: float = 0.0,
     ) -> None:
         self.lookahead_mm = lookahead_mm
         self.off_path_mm = off_path_mm
@@ -139,7 +139,9 @@ class ExpertAgent:
         # The drive is a velocity servo: its force is ~0.5 N x the speed command, so a slowed
         # approach stalls in tortuous distal vessels (synthetic test/6 target 12: the insertion
         # held at 104 mm for 30 steps at 0.35). While the slide moves less than half of what
-        # was commanded, the command rises by `push_boost` a step (0 turns this off).
+        # was commanded, the command rises by `push_boost` a step. Opt-in: at 0.25 it won 16
+        # and lost 17 of the 300 whole-split episodes, with 1 sim error (benchmarks.md,
+        # session 31), although it turned both traced stalls into successes.
         self.push_boost = push_boost
         # Side-branch entry (agents/ostium.py); a dict sets its fields. Off by default: it
         # needs the side-branch tip shape (guidewire workhorse-sb: 74 % vs 69 % on the 120

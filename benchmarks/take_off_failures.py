@@ -99,6 +99,7 @@ def main() -> None:
     ap.add_argument("--approach", type=float, default=10.0, help="chord before the junction (mm)")
     ap.add_argument("--approach-bins", default="0,60,75,90,180", help="approach turn bins (deg)")
     ap.add_argument("--length-bins", default="0,50,100,150,250", help="path length bins (mm)")
+    ap.add_argument("--steep", type=float, default=60.0, help="approach turn (deg) called steep")
     args = ap.parse_args()
     run = read_run(args.results)[1]  # a journal: the episodes finished
     episodes = [ep for ep, _ in run.values()]
@@ -133,7 +134,31 @@ def main() -> None:
     title = f"approach turn (deg) over {args.approach:g} mm, turns >= {args.sharp:g} deg"
     print_bins(title, sharp, 6, args.approach_bins)
     print_bins("path length from the inlet (mm), every pair", rows, 7, args.length_bins)
+    print_by_take_off(rows, args.sharp, args.steep)
     print_failure_ends(run, trees, args)
+
+
+def print_by_take_off(rows: list[tuple], sharp: float, steep: float) -> None:
+    """The failures at each sharp take-off (targets beyond one take-off share it), and what the
+    steep ones (>= `steep` deg to the approach) cost: the success rate were every other episode
+    a success."""
+    by: dict[tuple[str, float], list] = defaultdict(lambda: [0, 0, 0.0, 0.0])
+    for case, _, n_f, _, turn, s_j, appr, _ in rows:
+        if turn >= sharp and n_f:
+            g = by[(case, round(s_j, 1))]
+            g[0], g[1], g[2], g[3] = g[0] + 1, g[1] + n_f, turn, appr
+    n_fail, n_ep = sum(r[2] for r in rows), sum(r[3] for r in rows)
+    print(f"\nfailures by take-off >= {sharp:g} deg (targets beyond it, failed episodes)")
+    for (case, s_j), (pairs, n_f, turn, appr) in sorted(by.items(), key=lambda kv: -kv[1][1]):
+        print(f"{case:20s} at {s_j:5.1f} mm, {turn:3.0f} deg, approach {appr:3.0f} deg: "
+              f"{pairs} target(s), {n_f} failed")  # fmt: skip
+    steep_f = sum(r[2] for r in rows if r[4] >= sharp and r[6] >= steep)
+    steep_n = sum(r[3] for r in rows if r[4] >= sharp and r[6] >= steep)
+    print(
+        f"{sum(g[1] for g in by.values())} of {n_fail} failures at {len(by)} take-offs; "
+        f"{steep_f} of {steep_n} episodes through one >= {steep:g} deg to the approach failed: "
+        f"were all others successes, SR {100 * (n_ep - steep_f) / max(n_ep, 1):.1f} %"
+    )
 
 
 def print_failure_ends(run: dict, trees: dict, args) -> None:

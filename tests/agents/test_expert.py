@@ -106,15 +106,15 @@ def test_expert_retracts_when_the_wire_buckles():
 
 
 def test_expert_pushes_harder_while_the_slide_lags():
-    """The drive's force scales with its command: a slowed push whose slide does not move is
-    raised step by step (push_boost) up to full speed, and eased once the slide follows."""
+    """The drive's force scales with its command: with push_boost, a slowed push whose slide
+    does not move is raised step by step up to full speed, and not while the slide follows."""
     info = _info(9.0, 6.0, (0.0, 1.0, 0.0))  # aligned before the sharp turn: a slowed push
-    agent = make_agent("expert")
+    agent = make_agent("expert", push_boost=0.25)
     speeds = [agent.act(np.zeros(1), info)[0] for _ in range(4)]
     assert speeds[0] < 0.9 and speeds[1] > speeds[0] and speeds[3] == pytest.approx(1.0)
-    plain = make_agent("expert", push_boost=0.0)
+    plain = make_agent("expert")  # the default: off
     assert [plain.act(np.zeros(1), info)[0] for _ in range(4)] == [speeds[0]] * 4
-    moving, ins = make_agent("expert"), 6.0
+    moving, ins = make_agent("expert", push_boost=0.25), 6.0
     for _ in range(4):  # the slide follows the command: no boost
         speed = moving.act(np.zeros(1), _info(9.0, ins, (0.0, 1.0, 0.0)))[0]
         ins += speed * 25.0 / 7.5

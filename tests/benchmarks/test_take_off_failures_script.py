@@ -39,6 +39,12 @@ def test_failures_are_grouped_by_take_off(tmp_path):
     assert "| 60-75 | 2 | 4 | 2 (50 %) |" in out and "| 75-90 | 0 | 0 | 0 (0 %) |" in out
     # both targets lie beyond the take-off at 48.8 mm, within 100 mm of the inlet
     assert "| 50-100 | 2 | 4 | 2 (50 %) |" in out.split("path length")[1]
+    # by take-off: both failures at the one at 48.8 mm, steep to the approach (>= 60 deg), so
+    # a controller that never failed elsewhere would still be at 50 %
+    line = "synthetic:test/16    at  48.8 mm,  53 deg, approach  75 deg: 1 target(s), 2 failed"
+    assert line in out
+    assert "2 of 2 failures at 1 take-offs; 2 of 4 episodes through one >= 60 deg" in out
+    assert "were all others successes, SR 50.0 %" in out
 
 
 def test_approach_turn_of_a_straight_and_a_bent_polyline():
