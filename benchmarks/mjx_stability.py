@@ -41,7 +41,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, also when imported
 # --save-state keeps stability_snapshots.STATE_FIELDS of mjx.Data (see there)
 from stability_snapshots import STATE_FIELDS, Snapshots  # noqa: E402
-from stability_state import Stopper, load_state, save_state  # noqa: E402
+from stability_state import Stopper, load_state, read_state, save_state  # noqa: E402
 
 __all__ = ["STATE_FIELDS", "Stopper", "error_records", "load_state", "save_state"]
 
@@ -134,6 +134,14 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--stop-file", metavar="FILE", help="stop after the chunk in which FILE appears")
     args = p.parse_args(argv)
+    saved = None
+    if args.load_state:  # read now: a carried file may be gone once the env has compiled
+        from coronarybench.errors import InputError
+
+        try:
+            saved = read_state(args.load_state)
+        except InputError as e:
+            sys.exit(f"error: {e}")
 
     from coronarybench.sim.mjx_xla import cpu_backend_env
 
@@ -200,7 +208,7 @@ def main(argv: list[str] | None = None) -> None:
     prior = {"steps": 0, "totals": {}, "max_pen": -math.inf, "calls": [], "errors": []}
     if args.load_state:  # the batch, key and policy counter go on; --seed is not used
         try:
-            carry, prior = load_state(args.load_state, carry)
+            carry, prior = load_state(args.load_state, carry, saved)
         except InputError as e:
             sys.exit(f"error: {e}")
         print(

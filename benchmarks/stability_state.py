@@ -45,20 +45,29 @@ def save_state(path: str, carry, record: dict) -> int:
     return os.path.getsize(path)
 
 
-def load_state(path: str, template):
-    """(carry, record): `template` (a fresh carry) with the leaves saved in `path`."""
+def read_state(path: str) -> tuple[dict, dict]:
+    """(saved leaves, record) of a --save-state file, read whole into memory. mjx_stability.py
+    reads it before it builds anything: a carried file can be gone by the time the env is
+    compiled (session 31: the next device call's tree no longer held it)."""
     import numpy as np
 
     from coronarybench.errors import InputError
 
     try:
         f = np.load(path)
-    except (OSError, ValueError) as e:
+        with f:
+            saved = {k: f[k] for k in f.files}
+        record = json.loads(str(saved.pop("__record__")))
+    except (OSError, ValueError, KeyError) as e:
         raise InputError(path, f"not a saved stability state ({e})") from e
-    with f:
-        saved = {k: f[k] for k in f.files}
-    record = json.loads(str(saved.pop("__record__")))
-    return fill(template, saved, path), record
+    return saved, record
+
+
+def load_state(path: str, template, saved: tuple[dict, dict] | None = None):
+    """(carry, record): `template` (a fresh carry) with the leaves saved in `path` (or in
+    `saved`, what `read_state(path)` gave)."""
+    leaves, record = saved if saved is not None else read_state(path)
+    return fill(template, leaves, path), record
 
 
 class Stopper:

@@ -39,6 +39,23 @@ def test_state_round_trip_keeps_state_fields_and_drops_derived_ones(tmp_path):
     np.testing.assert_array_equal(state.data.sim.data.efc_J, fresh[0].data.sim.data.efc_J)
 
 
+def test_state_read_first_fills_after_the_file_is_gone(tmp_path):
+    path = tmp_path / "s.npz"
+    saved = _carry(1)
+    stability.save_state(str(path), saved, {"steps": 12, "calls": []})
+    leaves = stability.read_state(str(path))
+    path.unlink()  # as a carried file is, by the next device call
+    (state, k, _), record = stability.load_state(str(path), _carry(2), leaves)
+    assert record["steps"] == 12 and int(k) == 1
+    np.testing.assert_array_equal(state.data.sim.data.qpos, saved[0].data.sim.data.qpos)
+
+
+def test_count_exits_on_a_missing_state_before_it_builds_anything(tmp_path):
+    missing = str(tmp_path / "gone.npz")
+    with pytest.raises(SystemExit, match=r"gone\.npz.*not a saved stability state"):
+        stability.main(["--load-state", missing, "--batch", "2", "--total", "8"])
+
+
 def test_load_state_rejects_another_batch_and_a_bad_file(tmp_path):
     path = str(tmp_path / "s.npz")
     stability.save_state(path, _carry(1, n=3), {"steps": 0, "calls": []})
