@@ -140,8 +140,9 @@ class ExpertAgent:
         # approach stalls in tortuous distal vessels (synthetic test/6 target 12: the insertion
         # held at 104 mm for 30 steps at 0.35). While the slide moves less than half of what
         # was commanded, the command rises by `push_boost` a step. Opt-in: at 0.25 it won 16
-        # and lost 17 of the 300 whole-split episodes, with 1 sim error (benchmarks.md,
-        # session 31), although it turned both traced stalls into successes.
+        # and lost 17 of the 300 whole-split episodes, with 1 sim error, and 11 / 8 of those
+        # rerun on one machine (benchmarks.md, session 31): it frees deep stalls, and a boost
+        # on the first push after a retraction sent one try into a wrong branch.
         self.push_boost = push_boost
         # Side-branch entry (agents/ostium.py); a dict sets its fields. Off by default: it
         # needs the side-branch tip shape (guidewire workhorse-sb: 74 % vs 69 % on the 120

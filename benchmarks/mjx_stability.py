@@ -43,7 +43,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, also wh
 from stability_snapshots import STATE_FIELDS, Snapshots  # noqa: E402
 from stability_state import Stopper, load_state, read_state, save_state  # noqa: E402
 
-__all__ = ["STATE_FIELDS", "Stopper", "error_records", "load_state", "save_state"]
+__all__ = [
+    "STATE_FIELDS",
+    "Stopper",
+    "error_records",
+    "load_state",
+    "read_state",
+    "save_state",
+]
 
 
 ERROR_KINDS = ("nonfinite", "outside", "force")
