@@ -38,44 +38,33 @@ Failure modes it guards against (benchmarks/expert_diagnose.py traces on synthet
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Any
 
 import numpy as np
 
 from coronarybench.agents.ostium import OstiumEntry
 from coronarybench.agents.polyline import point_at, point_back, project_on_polyline
+from coronarybench.agents.tip_roll import (
+    ROLL_PER_STEP,
+    STEP_MM,
+    RollResponse,
+    bend_angle_toward,
+    shaft_and_bend,
+)
 
-__all__ = ["ExpertAgent", "point_at", "point_back", "project_on_polyline"]
+__all__ = [
+    "ROLL_PER_STEP",
+    "STEP_MM",
+    "ExpertAgent",
+    "bend_angle_toward",
+    "point_at",
+    "point_back",
+    "project_on_polyline",
+    "shaft_and_bend",
+]
 
-STEP_MM = 25.0 / 7.5  # insertion per control step at full speed
-ROLL_PER_STEP = np.pi / 7.5  # roll per control step at full rotation speed
 # ExpertAgent.episode_stats: failed tries, and those with each cause.
 TRY_STATS = ("tries", "tries_off", "tries_slack", "tries_stalled", "tries_slack_only")
-
-
-def shaft_and_bend(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """(unit shaft direction: the chord from 6 mm back to the tip, the tip direction's part
-    perpendicular to it: the J-tip's bend) from the env's privileged info."""
-    wire, tip = np.asarray(info["wire_points"]), np.asarray(info["tip"])
-    shaft = tip - point_back(wire, 6.0)
-    shaft /= max(np.linalg.norm(shaft), 1e-9)
-    d = np.asarray(info["tip_direction"])
-    return shaft, d - shaft * (d @ shaft)
-
-
-def bend_angle_toward(info: dict[str, Any], direction: np.ndarray) -> float:
-    """Signed angle (rad) about the wire's axis from the J-tip's bend to `direction`; 0 when
-    either is along the axis. The axis is the wire 2.5-4.5 mm behind the tip: over a longer
-    chord the parent's curvature adds a bend of its own that swings with the wire's position."""
-    wire = np.asarray(info["wire_points"])
-    shaft = point_back(wire, 2.5) - point_back(wire, 4.5)
-    shaft /= max(np.linalg.norm(shaft), 1e-9)
-    d = np.asarray(info["tip_direction"])
-    bend, want = d - shaft * (d @ shaft), direction - shaft * (direction @ shaft)
-    if np.linalg.norm(bend) <= 1e-3 or np.linalg.norm(want) <= 1e-6:
-        return 0.0
-    return float(np.arctan2(np.cross(bend, want) @ shaft, bend @ want))
 
 
 class ExpertAgent:
@@ -168,13 +157,10 @@ class ExpertAgent:
         self._boost = 0.0  # added to a forward command while the slide lags it
         self._ins_prev: float | None = None
         self._last_speed = 0.0
-        # Roll response: +1 while the J-tip turns the way the proximal roll is commanded, -1
-        # where it turns the other way (benchmarks/roll_response.py: synthetic test/2 at 1.5 N,
-        # +7.97 rad of proximal roll turned the tip -3.56 rad; shape:curved +5.40 of +7.97).
-        self._response = float(np.sign(self.roll_sign) or 1.0)
+        self._response = RollResponse(
+            self.roll_sign, self.response_window, self.response_min_rad, self.response_flip
+        )
         self._last_roll = 0.0
-        self._bend_prev: np.ndarray | None = None
-        self._roll_log: deque[tuple[float, float]] = deque(maxlen=self.response_window)
         self.mode = ""  # what the controller is doing (for traces)
         # Failed tries by what set them off (see episode_stats).
         self._tries = dict.fromkeys(TRY_STATS, 0)
@@ -202,29 +188,6 @@ class ExpertAgent:
         angle = np.arctan2(np.cross(bend, want_perp) @ shaft, bend @ want_perp)
         return float(angle), float(np.linalg.norm(want_perp) / dist)
 
-    def _update_response(self, shaft: np.ndarray, bend: np.ndarray) -> None:
-        """Re-estimate the sign of the tip's roll response from the last rolling steps.
-
-        How far the bend turned about the shaft since the last step is compared with the
-        proximal roll commanded over the last `response_window` rolling steps; once the
-        commanded roll adds up to `response_min_rad`, a mean response below -`response_flip`
-        (or above +`response_flip`) sets the sign. A fixed sign spins a reversed tip away from
-        the branch for the whole episode.
-        """
-        prev, self._bend_prev = self._bend_prev, bend
-        if prev is None or np.linalg.norm(bend) < 1e-3 or abs(self._last_roll) <= 0.3:
-            return
-        prev = prev - shaft * (prev @ shaft)  # both about the current shaft: no fixed frame
-        turned = float(np.arctan2(np.cross(prev, bend) @ shaft, prev @ bend))
-        cmd = self._last_roll * ROLL_PER_STEP
-        self._roll_log.append((turned * np.sign(cmd), abs(cmd)))
-        total = sum(c for _, c in self._roll_log)
-        if total >= self.response_min_rad:
-            ratio = sum(t for t, _ in self._roll_log) / total
-            if abs(ratio) > self.response_flip and np.sign(ratio) != self._response:
-                self._response, self._roll_dir = float(np.sign(ratio)), 0.0
-                self._roll_log.clear()
-
     def _roll(self, angle: float, bias: float | None = None) -> float:
         """Roll command toward `angle` (+ the retry offset), holding its direction near +-pi."""
         bias = self._bias if bias is None else bias
@@ -232,7 +195,7 @@ class ExpertAgent:
         if abs(err) > 2.5 and self._roll_dir != 0.0:
             err = self._roll_dir * abs(err)  # either way is as far: keep turning the same way
         self._roll_dir = float(np.sign(err))
-        gain = self._response * self.roll_gain
+        gain = self._response.sign * self.roll_gain
         return float(np.clip(gain * err / ROLL_PER_STEP, -1, 1))
 
     def _enter_branch(
@@ -296,7 +259,8 @@ class ExpertAgent:
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         shaft, bend = shaft_and_bend(info)
-        self._update_response(shaft, bend)
+        if self._response.update(shaft, bend, self._last_roll):
+            self._roll_dir = 0.0  # the sign flipped: no held direction
         self._update_boost(float(info.get("insertion_mm", 0.0)))
         action = self._act(info, shaft, bend)
         self._last_speed, self._last_roll = float(action[0]), float(action[1])
